@@ -1,0 +1,275 @@
+/*
+ * grind.h -- the public API of libgrind, a time-domain surface grinding model.
+ *
+ * libgrind implements the z-buffer grinding model of "A Time-Domain Surface Grinding Model
+ * for Dynamic Simulation" (the paper; shared/reference/). A disc wheel engages a z-buffer
+ * workpiece step by step; the volume it removes gives the material removal rate (eqs. 2, 6),
+ * and through a specific energy that depends on the equivalent chip thickness (eqs. 3-5)
+ * the normal and tangential forces (eq. 1), projected with the contact angle (eq. 7),
+ * reduced by the contact stiffness (eqs. 8-10) and smoothed by a first-order output filter
+ * whose time constant satisfies eq. 11.
+ *
+ * Conventions (see docs/model.md for the derivations):
+ *   - Everything is SI: m, s, N, kg, rad, J.  Shop units live only in the tools.
+ *   - Machine axes: X traverse (along the wheel axis), Y table feed, Z infeed (up).
+ *   - A constant model (grind_model, made once from a grind_config) and a mutable state
+ *     (grind_state: z-buffer, scratch, filter, outputs, counters), as in MuJoCo.  All memory
+ *     is allocated by grind_state_make; grind_step never calls the allocator.
+ *   - Errors: functions return 0 or a negative GRIND_E* code (grind_strerror); makers also
+ *     fill a caller's message buffer naming the offending field.  Numerical trouble inside
+ *     the step is counted in state->warnings[], never silent.
+ */
+#ifndef GRIND_GRIND_H
+#define GRIND_GRIND_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#if defined(_WIN32)
+#define GRIND_API
+#elif defined(GRIND_BUILDING)
+#define GRIND_API __attribute__((visibility("default")))
+#else
+#define GRIND_API
+#endif
+
+#define GRIND_VERSION_MAJOR 0
+#define GRIND_VERSION_MINOR 1
+#define GRIND_VERSION_PATCH 0
+
+/* ------------------------------------------------------------------------------------ */
+/* Errors                                                                                */
+/* ------------------------------------------------------------------------------------ */
+
+enum grind_error {
+  GRIND_OK = 0,
+  GRIND_EINVAL = -1,    /* an argument or configuration value is out of its allowed range */
+  GRIND_ENOMEM = -2,    /* allocation failed, or the grid is larger than the memory cap */
+  GRIND_ERANGE = -3,    /* a pose or step index is outside what the model covers */
+  GRIND_ENUMERIC = -4,  /* a non-finite value appeared in the step; the step was not applied */
+};
+
+/* A static English description of a grind_error code ("unknown error" for others). */
+GRIND_API const char* grind_strerror(int code);
+
+/* ------------------------------------------------------------------------------------ */
+/* Configuration (SI).  Filled by the caller, validated by grind_model_make.               */
+/* ------------------------------------------------------------------------------------ */
+
+typedef struct grind_config {
+  /* Wheel (a perfect disc, paper §2). */
+  double wheel_diameter_m;        /* > 0 */
+  double wheel_width_m;           /* > 0, <= workpiece_width_m */
+  int wheel_spin;                 /* +1: the wheel's lowest point moves towards +Y; -1: -Y */
+
+  /* Workpiece z-buffer (paper §2.2, Fig. 1): nx = width/dx columns along X, ny = length/dy
+   * rows along Y; every segment starts at height 0 (the reference plane is the top face). */
+  double workpiece_length_m;      /* along Y (feed), > 0 */
+  double workpiece_width_m;       /* along X (traverse), > 0 */
+  double dx_m;                    /* traverse resolution, > 0 */
+  double dy_m;                    /* feed resolution, > 0 */
+  double max_grid_bytes;          /* refuse grids whose heights need more; 0: half of RAM */
+
+  /* Force model (eqs. 1-5, 13).  K is the paper's specific-energy constant: with the
+   * equivalent chip thickness h in units of chip_thickness_ref_m, Ec = K (h/h_ref)^-n.
+   * The paper's Table 2 uses mm, so h_ref = 1e-3 m and K = 25.99 J/mm^3 = 25.99e9 J/m^3. */
+  double K_J_per_m3;              /* > 0 */
+  double n;                       /* 0 <= n < 1 (eps = 1 - n > 0) */
+  double mu;                      /* Fn/Ft (shared/DESIGN.md §3), > 0 */
+  double chip_thickness_ref_m;    /* > 0; 1e-3 for the paper's K */
+
+  /* Contact stiffness (eqs. 8-10): the wheel's surface yields by Fn/kc.  INFINITY: rigid. */
+  double contact_stiffness_N_per_m; /* > 0 or INFINITY */
+
+  /* Time step and output filter (eq. 11).  filter_tau_s = 0 disables the filter; use
+   * grind_filter_tau_eq11 to choose it from the table speed and the resonance to keep. */
+  double dt_s;                    /* > 0 */
+  double filter_tau_s;            /* >= 0 */
+} grind_config;
+
+/* Fills cfg with the paper's defaults (Table 2; wheel 400x57 mm; workpiece 260x210 mm;
+ * dx = 1 mm, dy = 0.01 mm; dt = dy / (5 m/min); rigid contact; no filter). */
+GRIND_API void grind_config_default(grind_config* cfg);
+
+/* Eq. 11: the first-order output filter must remove the numerical excitation at the cell
+ * passing frequency f_cell = Vw/dy without touching the machine dynamics up to f_keep.
+ * Returns the time constant of a cut-off at the geometric mean sqrt(f_cell * f_keep) in
+ * *tau_s and the ratio f_cell / f_keep in *ratio.  GRIND_EINVAL if any input is not
+ * positive or if ratio < min_ratio ("much greater" in eq. 11; 10 is a sound choice). */
+GRIND_API int grind_filter_tau_eq11(double table_speed_m_per_s, double dy_m,
+                                    double keep_hz, double min_ratio,
+                                    double* tau_s, double* ratio);
+
+/* ------------------------------------------------------------------------------------ */
+/* Model (constant during a run)                                                         */
+/* ------------------------------------------------------------------------------------ */
+
+typedef struct grind_model {
+  grind_config cfg;     /* the validated configuration, as given */
+  int nx;               /* z-buffer columns along X (traverse) */
+  int ny;               /* z-buffer rows along Y (feed) */
+  double radius_m;      /* wheel radius */
+  int wheel_cols;       /* columns whose centres lie under the wheel: round(width/dx) */
+  int max_rows;         /* scratch rows: the wheel's whole diameter in rows, plus two */
+  double eps;           /* 1 - n, the exponent of eq. 13 */
+  double ec_scale;      /* K * h_ref^n: Ec = ec_scale * h^-n */
+  double contact_compliance_m_per_N; /* 1/kc (0 when rigid) */
+  double filter_alpha;  /* 1 - exp(-dt/tau): exact discretisation of the low-pass; 1 = off */
+} grind_model;
+
+/* Validates cfg and fills *m.  On error returns a negative code and writes into err a
+ * message naming the field, its value and what is allowed. */
+GRIND_API int grind_model_make(const grind_config* cfg, grind_model* m, char* err,
+                               size_t errsz);
+
+/* ------------------------------------------------------------------------------------ */
+/* State (everything that changes)                                                       */
+/* ------------------------------------------------------------------------------------ */
+
+/* Wheel-workpiece relative position, the model's input (paper §2): the wheel's left face
+ * X, the Y of its lowest point and the Z of its lowest point, all in the workpiece frame
+ * (origin at a corner of the top face, Z up, so a cut of depth a has z = -a), and the
+ * wheel's angular speed. */
+typedef struct grind_pose {
+  double x_m;
+  double y_m;
+  double z_m;
+  double omega_rad_per_s;
+} grind_pose;
+
+/* One step's outputs. */
+typedef struct grind_output {
+  double fn_N;            /* process frame: sum of local normal forces (eq. 1), >= 0 */
+  double ft_N;            /* process frame: sum of local tangential forces, Fn/mu */
+  double fx_N;            /* machine frame (eq. 7): force of the workpiece on the wheel */
+  double fy_N;
+  double fz_N;
+  double torque_Nm;       /* spindle load torque: Ft * R */
+  double mrr_m3_per_s;    /* eq. 2: volume removed in the step / dt */
+  double contact_deflection_m; /* eq. 9: how far the contact yielded (0 when rigid) */
+  double engaged_cells;   /* segments shortened in the step */
+} grind_output;
+
+enum grind_warning {
+  GRIND_WARN_CONTACT_NOCONV = 0, /* the contact-stiffness solve stopped before converging */
+  GRIND_WARN_NONFINITE,          /* a pose or force was not finite; the step was skipped */
+  GRIND_WARN_COUNT
+};
+
+typedef struct grind_state {
+  /* Z-buffer: heights of the segment tops relative to z_datum_m, column-major
+   * ([nx][ny], z[ix*ny + iy]) so that the rows under the wheel are contiguous in memory
+   * and the cut of one column is one vectorisable loop.  Single precision relative to a
+   * datum keeps sub-nanometre resolution (|z| < 1 mm gives an ulp < 1e-10 m). */
+  float* z;
+  double z_datum_m;       /* absolute height of the z = 0 level */
+  double z_top_m;         /* absolute upper bound of every segment height (heights only fall) */
+
+  /* Scratch, sized for max_rows rows: wheel height per row relative to the datum, and the
+   * eq. 7 projection weights of each row (sin and cos of the contact angle). */
+  float* wheel_z;         /* [max_rows] */
+  float* w_sin;           /* [max_rows] */
+  float* w_cos;           /* [max_rows] */
+  double* strip_dv;       /* [nx] volume removed per column in the step, m^3 */
+  double* strip_sin;      /* [nx] sum of removed height x sin(beta) per column */
+  double* strip_cos;      /* [nx] sum of removed height x cos(beta) per column */
+  double* strip_cells;    /* [nx] segments shortened per column */
+
+  grind_output raw;       /* this step, before the output filter */
+  grind_output out;       /* this step, after the output filter (eq. 11) */
+
+  int64_t step;           /* steps taken since make or reset */
+  double removed_m3;      /* volume removed since make or reset */
+  int64_t warnings[GRIND_WARN_COUNT];
+} grind_state;
+
+/* Allocates a state for m with a flat z-buffer at height 0.  NULL (and a message in err)
+ * when memory is short. */
+GRIND_API grind_state* grind_state_make(const grind_model* m, char* err, size_t errsz);
+GRIND_API void grind_state_free(grind_state* s);
+/* Flat workpiece again, filters and counters cleared; allocates nothing. */
+GRIND_API void grind_state_reset(const grind_model* m, grind_state* s);
+/* Copies the changing parts of src into dst (both made for m): a checkpoint. */
+GRIND_API void grind_state_copy(const grind_model* m, grind_state* dst, const grind_state* src);
+
+/* Moves the datum to new_datum_m, rewriting the heights relative to it, so that the
+ * heights near the wheel stay small (keeps single precision sharp over deep programmes). */
+GRIND_API void grind_zbuffer_rebase(const grind_model* m, grind_state* s, double new_datum_m);
+/* Absolute height of segment (ix, iy). */
+GRIND_API double grind_zbuffer_height(const grind_model* m, const grind_state* s, int ix,
+                                      int iy);
+/* Writes every absolute segment height into dst ([nx][ny], column-major like s->z). */
+GRIND_API void grind_zbuffer_heights(const grind_model* m, const grind_state* s, double* dst);
+/* Volume (m^3) between the reference plane z = 0 and the current surface, summed. */
+GRIND_API double grind_zbuffer_removed_volume(const grind_model* m, const grind_state* s);
+
+/* ------------------------------------------------------------------------------------ */
+/* The step                                                                              */
+/* ------------------------------------------------------------------------------------ */
+
+/* Advances the process by one time step dt at pose p: cuts the z-buffer to the wheel,
+ * computes the forces, filters the outputs into s->out (s->raw holds them unfiltered).
+ * Allocates nothing.  Returns 0, or GRIND_ENUMERIC (the step is skipped and counted) when
+ * the pose is not finite or omega is not positive. */
+GRIND_API int grind_step(const grind_model* m, grind_state* s, const grind_pose* p);
+
+/* As grind_step, with an extra compliance in the normal direction in series with the
+ * contact stiffness (m/N): the wheel's lowest point yields by (1/kc + c) * Fn within the
+ * step, solved implicitly.  This is how a machine's direct (residual) compliance enters
+ * without the one-step delay that makes an explicit coupling diverge. */
+GRIND_API int grind_step_compliant(const grind_model* m, grind_state* s,
+                                   const grind_pose* p, double extra_compliance_m_per_N);
+
+/* ------------------------------------------------------------------------------------ */
+/* Pass programme (offline kinematics of a rigid machine)                                */
+/* ------------------------------------------------------------------------------------ */
+
+/* One table stroke along Y at constant speed with the wheel's lowest point at z_m and its
+ * left face at x_m.  The stroke starts and ends clear of the workpiece (the overrun is the
+ * wheel's half-chord at the pass depth plus two rows), so a pass always begins and ends
+ * with zero force. */
+typedef struct grind_pass {
+  double x_m;
+  double z_m;
+  double table_speed_m_per_s; /* > 0 */
+  double omega_rad_per_s;     /* > 0 */
+  int direction;              /* +1: the wheel moves towards +Y over the workpiece; -1 */
+} grind_pass;
+
+/* Number of steps of the stroke, and its first Y. */
+GRIND_API int64_t grind_pass_steps(const grind_model* m, const grind_pass* pass);
+GRIND_API double grind_pass_y_start(const grind_model* m, const grind_pass* pass);
+/* The pose of the pass at step k (0 <= k < grind_pass_steps), computed from k (not
+ * accumulated), so that every mode that follows the same pass gets the same poses. */
+GRIND_API void grind_pass_pose(const grind_model* m, const grind_pass* pass, int64_t k,
+                               grind_pose* p);
+
+/* Columns of a recorded row, in order (see grind_pass_run). */
+enum grind_record_col {
+  GRIND_REC_T = 0, GRIND_REC_Y, GRIND_REC_Z,
+  GRIND_REC_FN, GRIND_REC_FT, GRIND_REC_FX, GRIND_REC_FY, GRIND_REC_FZ,
+  GRIND_REC_TORQUE, GRIND_REC_MRR, GRIND_REC_CELLS, GRIND_REC_DEFLECTION,
+  GRIND_REC_FN_RAW, GRIND_REC_FT_RAW,
+  GRIND_REC_NCOLS
+};
+
+/* Steps the pass from step k0 to k1 (exclusive) and writes one row of GRIND_REC_NCOLS
+ * doubles per step into rec (row-major, time = t0_s + k*dt).  Returns the number of
+ * steps taken, or a negative code at the first failing step. */
+GRIND_API int64_t grind_pass_run(const grind_model* m, grind_state* s,
+                                 const grind_pass* pass, int64_t k0, int64_t k1,
+                                 double t0_s, double* rec);
+
+/* sizeof of the public structs, so that bindings can check their mirrors. */
+GRIND_API size_t grind_sizeof_config(void);
+GRIND_API size_t grind_sizeof_model(void);
+GRIND_API size_t grind_sizeof_state(void);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* GRIND_GRIND_H */

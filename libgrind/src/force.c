@@ -1,0 +1,61 @@
+/*
+ * force.c -- from removed volumes to forces (paper §2.1 eqs. 1-5, §2.3 eq. 7).
+ *
+ * Mesh independence.  Read literally per volume element, eqs. 4-5 give a force that grows
+ * as the mesh is refined: with Ec = K (MRR_i/Vs)^-n per element, N elements of MRR/N each
+ * give N^n times the force of one.  The paper's own static law, eq. 13, uses the chip
+ * thickness of the whole contact, h = Q'/Vs with Q' = MRR per unit wheel width (Malkin's
+ * equivalent chip thickness, the "a Vw / Vs" of eq. 13).  We therefore evaluate eqs. 4-5
+ * per traverse strip of width dx (one z-buffer column): its removal rate MRR_j = dV_j/dt
+ * (eq. 2) gives h_j = MRR_j / (dx Vs), Ec_j = K (h_j/h_ref)^-n (eq. 3, 5), and its normal
+ * force fn_j = Ec_j MRR_j / Vs (eq. 1).  The local force of each volume element of the
+ * strip is Ec_j dV_i / (Vs dt): the strip's specific energy, shared by its elements, and
+ * projected at the angle of its element (eq. 7).  The sum over strips tends to the
+ * integral over the wheel width of K h(x)^eps h_ref^n dx, so refining dx, dy or dt does not
+ * change it; in the static case it is exactly eq. 13, Fn = K b (Vw a / Vs)^eps.
+ *
+ * Frames.  Process frame: fn = sum of the local normal forces (along each element's
+ * radius), ft = sum of the local tangential ones (along the cutting velocity), ft = fn/mu
+ * (shared/DESIGN.md §3: eqs. 15-16 identify mu = Fn/Ft).  Machine frame: each element's
+ * pair rotated by its contact angle beta onto Y and Z (eq. 7), as the force that the
+ * workpiece exerts on the wheel; beta > 0 ahead of the lowest point towards +Y.
+ */
+#include "internal.h"
+
+#include <math.h>
+#include <string.h>
+
+double grind_force_eval(const grind_model* m, const grind_state* s, const grind_footprint* fp,
+                        double omega, grind_output* out, double* dfn_dlift) {
+  const double vs = omega * m->radius_m;          /* wheel peripheral speed */
+  const double dt = m->cfg.dt_s, dx = m->cfg.dx_m, area = dx * m->cfg.dy_m;
+  const double inv_mu = 1.0 / m->cfg.mu, spin = (double)m->cfg.wheel_spin;
+  double fn = 0, ft = 0, fy = 0, fz = 0, dv = 0, cells = 0, dfn = 0;
+  for (int ix = fp->ix0; ix < fp->ix1; ix++) {
+    double v = s->strip_dv[ix];
+    if (!(v > 0)) continue;
+    double h = v / (dx * dt * vs);                         /* eq. 4, per strip */
+    double fn_j = m->ec_scale * pow(h, m->eps) * dx;       /* eqs. 1, 3, 5: Ec MRR / Vs */
+    double ft_j = fn_j * inv_mu;
+    double sum_dz = v / area;
+    double sb = s->strip_sin[ix] / sum_dz, cb = s->strip_cos[ix] / sum_dz; /* eq. 7 */
+    fn += fn_j;
+    ft += ft_j;
+    fy += -fn_j * sb - spin * ft_j * cb;
+    fz += fn_j * cb - spin * ft_j * sb;
+    dv += v;
+    cells += s->strip_cells[ix];
+    dfn -= m->eps * fn_j / v * s->strip_cells[ix] * area; /* d fn_j / d lift */
+  }
+  memset(out, 0, sizeof *out);
+  out->fn_N = fn;
+  out->ft_N = ft;
+  out->fx_N = 0;
+  out->fy_N = fy;
+  out->fz_N = fz;
+  out->torque_Nm = ft * m->radius_m;
+  out->mrr_m3_per_s = dv / dt;                             /* eq. 2 */
+  out->engaged_cells = cells;
+  if (dfn_dlift) *dfn_dlift = dfn;
+  return fn;
+}

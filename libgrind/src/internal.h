@@ -1,0 +1,39 @@
+/*
+ * internal.h -- declarations shared by libgrind's source files, not part of the API.
+ *
+ * The step is split by concern: engage.c cuts the z-buffer to the wheel and returns what
+ * each column lost; force.c turns those volumes into forces (eqs. 1-5, 7) and solves the
+ * contact compliance (eqs. 8-10); filter.c smooths the outputs (eq. 11); step.c runs them
+ * in order.  Each piece works on the model and state passed to it and allocates nothing.
+ */
+#ifndef GRIND_INTERNAL_H
+#define GRIND_INTERNAL_H
+
+#include "grind/grind.h"
+
+/* The rows and columns the wheel can touch in one step, and its height per row. */
+typedef struct grind_footprint {
+  int ix0, ix1;        /* columns [ix0, ix1) under the wheel */
+  int iy0, iy1;        /* rows [iy0, iy1) whose wheel height is below z_top */
+} grind_footprint;
+
+/* engage.c */
+/* Finds the rows and columns under the wheel at pose p and fills s->wheel_z, s->w_sin and
+ * s->w_cos for rows [iy0, iy1).  Returns 0 when nothing can be touched (empty footprint). */
+int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose* p,
+                         grind_footprint* fp);
+/* Cuts (write != 0) or only measures (write == 0) the footprint with the wheel raised by
+ * lift_m, filling s->strip_* for columns [ix0, ix1). */
+void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,
+                      float lift_m, int write);
+
+/* force.c */
+/* Forces of the step from s->strip_* (eqs. 1-5 per strip, eq. 7 projection); returns Fn
+ * and, if dfn_dlift is not NULL, the derivative of Fn with respect to a wheel lift. */
+double grind_force_eval(const grind_model* m, const grind_state* s, const grind_footprint* fp,
+                        double omega, grind_output* out, double* dfn_dlift);
+
+/* filter.c */
+void grind_filter_apply(const grind_model* m, grind_state* s);
+
+#endif

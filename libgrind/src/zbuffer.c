@@ -1,0 +1,30 @@
+/*
+ * zbuffer.c -- the workpiece as a field of vertical segments (paper §2.2, Fig. 1).
+ *
+ * Heights are floats relative to a datum held in double; rebasing the datum near the
+ * current cut depth keeps single precision sharp however deep a programme goes.
+ */
+#include "internal.h"
+
+void grind_zbuffer_rebase(const grind_model* m, grind_state* s, double new_datum_m) {
+  size_t cells = (size_t)m->nx * (size_t)m->ny;
+  double shift = s->z_datum_m - new_datum_m;
+  for (size_t i = 0; i < cells; i++) s->z[i] = (float)((double)s->z[i] + shift);
+  s->z_datum_m = new_datum_m;
+}
+
+double grind_zbuffer_height(const grind_model* m, const grind_state* s, int ix, int iy) {
+  return s->z_datum_m + (double)s->z[(size_t)ix * (size_t)m->ny + (size_t)iy];
+}
+
+void grind_zbuffer_heights(const grind_model* m, const grind_state* s, double* dst) {
+  size_t cells = (size_t)m->nx * (size_t)m->ny;
+  for (size_t i = 0; i < cells; i++) dst[i] = s->z_datum_m + (double)s->z[i];
+}
+
+double grind_zbuffer_removed_volume(const grind_model* m, const grind_state* s) {
+  size_t cells = (size_t)m->nx * (size_t)m->ny;
+  double sum = 0;
+  for (size_t i = 0; i < cells; i++) sum += (double)s->z[i];
+  return -(sum + s->z_datum_m * (double)cells) * m->cfg.dx_m * m->cfg.dy_m;
+}
