@@ -1,0 +1,60 @@
+"""Shared helpers for the Python tests: run the simulator on a configuration and compute
+the paper's closed forms independently of the code under test."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+
+# Table 1 (the experimental plan) and Table 2 (identified parameters) of the paper.
+INFEEDS_MM = [0.005, 0.01, 0.015, 0.02]
+SPEEDS_M_PER_MIN = [5, 10, 15, 20]
+WHEEL_RPM = [1277, 1322, 1490]
+TABLE1 = list(itertools.product(INFEEDS_MM, SPEEDS_M_PER_MIN, WHEEL_RPM))
+K_N_PER_MM2 = 25.99 * 1000.0   # 25.99 J/mm^3 = 25.99e3 N mm / mm^3
+N_EXP = 0.11569
+MU = 1.8572
+D_MM, B_MM = 400.0, 57.0
+
+
+def eq13_fn(a_mm: float, vw_m_per_min: float, rpm: float, b_mm: float = B_MM) -> float:
+    """Eq. 13, Fn = K b (Vw a / Vs)^(1-n), in the paper's mm units."""
+    vw = vw_m_per_min * 1000.0 / 60.0            # mm/s
+    vs = math.pi * D_MM * rpm / 60.0              # mm/s
+    return K_N_PER_MM2 * b_mm * (vw * a_mm / vs) ** (1.0 - N_EXP)
+
+
+def run_sim(overrides: dict[str, object], files: list[str] = ()):
+    from grindtools import config, sim
+    cfg = config.load(list(files), [("test", k, v) for k, v in overrides.items()])
+    return sim.run(cfg, progress=False)
+
+
+def static_overrides(a_mm: float, vw: float, rpm: float, **extra) -> dict[str, object]:
+    """A single rigid pass on a short workpiece exactly as wide as the wheel."""
+    o = {"programme.infeed_mm": a_mm, "programme.table_speed_m_per_min": vw,
+         "wheel.speed_rpm": rpm, "force.contact_stiffness_N_per_um": "inf",
+         "workpiece.length_mm": 30.0, "workpiece.width_mm": B_MM}
+    o.update(extra)
+    return o
+
+
+def grind_cli(*args: str, check: bool = False) -> subprocess.CompletedProcess:
+    """Runs the Python CLI (what ./grind sim runs) in a subprocess."""
+    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    return subprocess.run([sys.executable, "-m", "grindtools", *args], capture_output=True,
+                          text=True, env=env, check=check, cwd=ROOT)
+
+
+@pytest.fixture(scope="session")
+def table1_rigid():
+    """Every Table 1 combination simulated once at the default grid (shared by tests)."""
+    return {c: run_sim(static_overrides(*c)) for c in TABLE1}

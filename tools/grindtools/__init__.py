@@ -1,0 +1,1 @@
+"""grindtools: the offline tools of libgrind (simulator front end, outputs, pictures)."""

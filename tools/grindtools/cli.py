@@ -1,0 +1,123 @@
+"""The Python side of ./grind: subcommands that run on the built library.
+
+./grind (a shell script at the repository root) installs and builds what is missing, then
+hands these subcommands to ``python -m grindtools``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import config as cfgmod
+
+# Command-line flags for the most used keys: flag -> section.key.  Any other key can be set
+# with --set section.key=value.
+FLAGS = {
+    "--infeed-mm": "programme.infeed_mm",
+    "--table-speed-m-per-min": "programme.table_speed_m_per_min",
+    "--wheel-rpm": "wheel.speed_rpm",
+    "--dx-mm": "grid.dx_mm",
+    "--dy-mm": "grid.dy_mm",
+    "--dt-s": "grid.dt_s",
+    "--passes": "programme.passes",
+    "--spark-out-passes": "programme.spark_out_passes",
+    "--cross-feed-mm": "programme.cross_feed_mm",
+    "--contact-stiffness-N-per-um": "force.contact_stiffness_N_per_um",
+    "--workpiece-length-mm": "workpiece.length_mm",
+    "--workpiece-width-mm": "workpiece.width_mm",
+    "--record-every": "output.record_every",
+}
+
+
+def _sim_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sim", help="run a pass or a programme of passes on a rigid machine",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(
+            "Grind a programme of table strokes (along Y), cross-feed steps (along X) between\n"
+            "strokes, infeed per level and spark-out strokes, on a rigid machine, and write:\n"
+            "  DIR/forces.csv     time series, units in the column names\n"
+            "  DIR/summary.json   steady-state means (fn_mean_N, ft_mean_N, torque_mean_Nm,\n"
+            "                     mrr_mean_mm3_per_s), removed_volume_mm3, per-pass figures\n"
+            "  DIR/surface.gsf    final z-buffer (Gwyddion Simple Field, metres)\n"
+            "  DIR/surface.png    picture of it;  DIR/forces.png  the forces\n"
+            "Configuration: params/default.toml, then each --config FILE, then flags.\n"
+            "Nothing is written before the whole configuration is valid."),
+    )
+    p.add_argument("--config", action="append", default=[], metavar="FILE",
+                   help="TOML file overriding the defaults (repeatable; later ones win)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override any key, e.g. --set force.mu=1.9")
+    for flag, key in FLAGS.items():
+        p.add_argument(flag, dest=key, metavar="VALUE", help=f"sets {key}")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    p.set_defaults(func=cmd_sim)
+
+
+def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
+    out = []
+    for flag, key in FLAGS.items():
+        v = getattr(args, key)
+        if v is not None:
+            out.append((f"flag {flag}", key, v))
+    for item in args.set:
+        key, eq, value = item.partition("=")
+        if not eq or "." not in key:
+            raise cfgmod.ConfigError(f"--set {item!r}: expected SECTION.KEY=VALUE")
+        out.append((f"--set {key}", key.strip(), value.strip()))
+    return out
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from . import outputs, plots, sim
+
+    cfg = cfgmod.load(args.config, overrides_from(args))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise cfgmod.ConfigError(f"--out {out}: exists and is not a folder")
+    t0 = time.perf_counter()
+    res = sim.run(cfg, progress=False if args.quiet else None)
+    wall = time.perf_counter() - t0
+    summ = outputs.summary(res)
+    summ["wall_time_s"] = wall
+    dx, dy = res.si["dx_m"], res.si["dy_m"]
+
+    def write(tmp: Path) -> None:
+        outputs.write_forces_csv(tmp / "forces.csv", res.records)
+        outputs.write_json(tmp / "summary.json", summ)
+        outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, "libgrind surface")
+        plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
+                          "ground surface (height relative to the original top face)")
+        plots.forces_png(tmp / "forces.png", res.records,
+                         "process-frame forces (normal Fn, tangential Ft)")
+
+    outputs.staged(out, write)
+    if not args.quiet:
+        fmt = lambda v, f: "n/a" if v is None else format(v, f)
+        print(f"sim: {summ['steps']} steps ({summ['simulated_time_s']:.3f} s simulated) in "
+              f"{wall:.2f} s; Fn = {fmt(summ['fn_mean_N'], '.2f')} N, "
+              f"Ft = {fmt(summ['ft_mean_N'], '.2f')} N, "
+              f"removed {summ['removed_volume_mm3']:.2f} mm^3 -> {out}/")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
+    sub = ap.add_subparsers(dest="command", required=True)
+    _sim_parser(sub)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except cfgmod.ConfigError as e:
+        print(f"grind {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except RuntimeError as e:  # native.GrindError: the library refused a value
+        print(f"grind {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"grind {args.command}: interrupted; nothing was written", file=sys.stderr)
+        return 130

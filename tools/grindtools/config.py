@@ -1,0 +1,277 @@
+"""Configuration: the one place that knows every key, its type, unit and allowed range.
+
+A run's configuration is built in layers: the shipped defaults (params/default.toml), then
+each ``--config FILE`` in order, then command-line flags.  Every layer is checked against
+the schema below, so a mistyped key, a wrong type or an out-of-range value is reported
+with the file (or flag), the key, the value and what is allowed, before anything runs or
+is written.  Keys carry shop units in their names (``infeed_mm``); :func:`to_si` converts
+once, at this edge, to the SI values the C library takes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULTS = ROOT / "params" / "default.toml"
+
+
+class ConfigError(ValueError):
+    """A configuration problem a user can act on: where, which key, what value, what is allowed."""
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: type  # float, int, bool
+    check: Callable[[Any], bool]
+    allowed: str
+
+
+def _num(lo: float | None = None, hi: float | None = None, lo_open: bool = True,
+         inf_ok: bool = False) -> Key:
+    def check(v: float) -> bool:
+        if math.isnan(v):
+            return False
+        if math.isinf(v):
+            return inf_ok and v > 0
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            return False
+        return hi is None or v <= hi
+
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+    if hi is not None:
+        parts.append(f"<= {hi:g}")
+    text = "a number " + " and ".join(parts) if parts else "a finite number"
+    if inf_ok:
+        text += " (or inf)"
+    return Key(float, check, text)
+
+
+def _int(lo: int, hi: int | None = None) -> Key:
+    return Key(int, lambda v: v >= lo and (hi is None or v <= hi),
+               f"an integer >= {lo}" + (f" and <= {hi}" if hi is not None else ""))
+
+
+def _choice(*values: int) -> Key:
+    return Key(int, lambda v: v in values, "one of " + ", ".join(str(v) for v in values))
+
+
+BOOL = Key(bool, lambda v: True, "true or false")
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "wheel": {
+        "diameter_mm": _num(0, 2000),
+        "width_mm": _num(0, 1000),
+        "speed_rpm": _num(0, 20000),
+        "spin": _choice(1, -1),
+    },
+    "workpiece": {
+        "length_mm": _num(0, 10000),
+        "width_mm": _num(0, 10000),
+        "height_mm": _num(0, 10000),
+    },
+    "grid": {
+        "dx_mm": _num(0, 100),
+        "dy_mm": _num(0, 10),
+        "dt_s": _num(0, 1, lo_open=False),
+    },
+    "force": {
+        "K_J_per_mm3": _num(0, 1e4),
+        "n": _num(0, 1, lo_open=False),
+        "mu": _num(0, 100),
+        "contact_stiffness_N_per_um": _num(0, inf_ok=True),
+    },
+    "filter": {
+        "enabled": BOOL,
+        "keep_hz": _num(0, 1e6),
+        "min_ratio": _num(1, 1e6, lo_open=False),
+    },
+    "programme": {
+        "infeed_mm": _num(0, 10, lo_open=False),
+        "table_speed_m_per_min": _num(0, 200),
+        "passes": _int(1, 100000),
+        "spark_out_passes": _int(0, 100000),
+        "cross_feed_mm": _num(0, 10000, lo_open=False),
+        "x_start_mm": _num(0, 10000, lo_open=False),
+        "alternate": BOOL,
+    },
+    "output": {
+        "record_every": _int(1),
+        "progress": BOOL,
+    },
+}
+# n must stay below 1 (eps = 1 - n > 0 in eq. 13).
+SCHEMA["force"]["n"] = Key(float, lambda v: math.isfinite(v) and 0 <= v < 1,
+                           "a number >= 0 and < 1 (eps = 1 - n must be positive)")
+
+Config = dict[str, dict[str, Any]]
+
+
+def _coerce(where: str, section: str, key: str, value: Any) -> Any:
+    spec = SCHEMA[section][key]
+    name = f"{section}.{key}"
+    if spec.kind is bool:
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            value = value.lower() == "true"
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: {name} = {value!r}: expected {spec.allowed}")
+        return value
+    if spec.kind is int:
+        if isinstance(value, str):
+            try:
+                value = int(value)
+            except ValueError:
+                raise ConfigError(f"{where}: {name} = {value!r}: expected {spec.allowed}") from None
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: {name} = {value!r}: expected {spec.allowed}")
+    else:
+        if isinstance(value, str):
+            try:
+                value = float(value)
+            except ValueError:
+                raise ConfigError(f"{where}: {name} = {value!r}: expected {spec.allowed}") from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: {name} = {value!r}: expected {spec.allowed}")
+        value = float(value)
+    if not spec.check(value):
+        raise ConfigError(f"{where}: {name} = {value!r} is out of range: allowed is {spec.allowed}")
+    return value
+
+
+def merge(base: Config, layer: dict[str, Any], where: str) -> Config:
+    """Returns base updated by layer, every key of layer checked against the schema."""
+    out = {s: dict(v) for s, v in base.items()}
+    for section, table in layer.items():
+        if section not in SCHEMA:
+            raise ConfigError(f"{where}: unknown section [{section}]; known sections: "
+                              + ", ".join(SCHEMA))
+        if not isinstance(table, dict):
+            raise ConfigError(f"{where}: [{section}] must be a table of keys")
+        for key, value in table.items():
+            if key not in SCHEMA[section]:
+                raise ConfigError(f"{where}: unknown key {section}.{key}; keys of [{section}]: "
+                                  + ", ".join(SCHEMA[section]))
+            out.setdefault(section, {})[key] = _coerce(where, section, key, value)
+    return out
+
+
+def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such config file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read: {e.strerror}") from None
+
+
+def load(files: list[str] = (), overrides: list[tuple[str, str, Any]] = ()) -> Config:
+    """Defaults, then each file, then (where, 'section.key', value) overrides; checked."""
+    cfg = merge({}, read_toml(DEFAULTS), str(DEFAULTS))
+    missing = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s] if k not in cfg.get(s, {})]
+    if missing:
+        raise ConfigError(f"{DEFAULTS}: the shipped defaults lack keys: {', '.join(missing)}")
+    for f in files:
+        cfg = merge(cfg, read_toml(f), str(f))
+    for where, dotted, value in overrides:
+        section, _, key = dotted.partition(".")
+        cfg = merge(cfg, {section: {key: value}}, where)
+    check_consistency(cfg)
+    return cfg
+
+
+def check_consistency(cfg: Config) -> None:
+    """Checks that involve more than one key (each message names all of them)."""
+    w, wp, g, p = cfg["wheel"], cfg["workpiece"], cfg["grid"], cfg["programme"]
+    if w["width_mm"] > wp["width_mm"]:
+        raise ConfigError(f"wheel.width_mm = {w['width_mm']:g} is wider than workpiece.width_mm"
+                          f" = {wp['width_mm']:g}: the wheel must fit on the workpiece")
+    if g["dx_mm"] > w["width_mm"]:
+        raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g} is coarser than the wheel "
+                          f"(wheel.width_mm = {w['width_mm']:g}): allowed is <= the wheel width")
+    for key, size, cell in (("dx_mm", wp["width_mm"], g["dx_mm"]),
+                            ("dy_mm", wp["length_mm"], g["dy_mm"])):
+        cells = size / cell
+        if abs(cells - round(cells)) > 1e-6 * max(1.0, cells):
+            side = "workpiece.width_mm" if key == "dx_mm" else "workpiece.length_mm"
+            raise ConfigError(f"grid.{key} = {cell:g} does not divide {side} = {size:g}: "
+                              "allowed are values giving a whole number of cells")
+    nx, ny = round(wp["width_mm"] / g["dx_mm"]), round(wp["length_mm"] / g["dy_mm"])
+    need = nx * ny * 4
+    cap = 0.5 * physical_memory()
+    if need > cap:
+        raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g}, grid.dy_mm = {g['dy_mm']:g}: the z-buffer "
+                          f"of {nx} x {ny} segments needs {need / 2**30:.1f} GiB; allowed is at "
+                          f"most half of this machine's memory, {cap / 2**30:.1f} GiB")
+    depth = p["infeed_mm"] * p["passes"]
+    if depth > wp["height_mm"]:
+        raise ConfigError(f"programme.infeed_mm x programme.passes = {depth:g} mm exceeds "
+                          f"workpiece.height_mm = {wp['height_mm']:g}")
+    if p["x_start_mm"] + w["width_mm"] > wp["width_mm"] + 1e-9:
+        raise ConfigError(f"programme.x_start_mm = {p['x_start_mm']:g}: the wheel "
+                          f"({w['width_mm']:g} mm wide) must fit on the workpiece "
+                          f"({wp['width_mm']:g} mm); allowed is <= "
+                          f"{wp['width_mm'] - w['width_mm']:g}")
+    vw = p["table_speed_m_per_min"] / 60.0
+    if cfg["filter"]["enabled"]:
+        ratio = (vw / (g["dy_mm"] * 1e-3)) / cfg["filter"]["keep_hz"]
+        if ratio < cfg["filter"]["min_ratio"]:
+            raise ConfigError(
+                f"eq. 11 is not met: (table speed / grid.dy_mm) / filter.keep_hz = {ratio:.3g} is "
+                f"below filter.min_ratio = {cfg['filter']['min_ratio']:g}; refine grid.dy_mm, "
+                "raise the table speed or lower filter.keep_hz")
+
+
+def physical_memory() -> float:
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError):
+        return 8e9
+
+
+def x_positions(cfg: Config) -> list[float]:
+    """Left-face X (mm) of each stroke of one infeed level: cross-feed steps until the
+    wheel has covered the workpiece, the last one flush with the far edge."""
+    p, w, wp = cfg["programme"], cfg["wheel"], cfg["workpiece"]
+    x0, step, last = p["x_start_mm"], p["cross_feed_mm"], wp["width_mm"] - w["width_mm"]
+    if step <= 0:
+        return [x0]
+    xs = [x0]
+    while xs[-1] < last - 1e-9:
+        xs.append(min(xs[-1] + step, last))
+    return xs
+
+
+def to_si(cfg: Config) -> dict[str, Any]:
+    """The SI values the C library takes (grind_config), plus the programme in SI."""
+    w, wp, g, f, p = (cfg[k] for k in ("wheel", "workpiece", "grid", "force", "programme"))
+    vw = p["table_speed_m_per_min"] / 60.0
+    dy = g["dy_mm"] * 1e-3
+    dt = g["dt_s"] if g["dt_s"] > 0 else dy / vw
+    return {
+        "wheel_diameter_m": w["diameter_mm"] * 1e-3,
+        "wheel_width_m": w["width_mm"] * 1e-3,
+        "wheel_spin": int(w["spin"]),
+        "workpiece_length_m": wp["length_mm"] * 1e-3,
+        "workpiece_width_m": wp["width_mm"] * 1e-3,
+        "dx_m": g["dx_mm"] * 1e-3,
+        "dy_m": dy,
+        "K_J_per_m3": f["K_J_per_mm3"] * 1e9,
+        "n": f["n"],
+        "mu": f["mu"],
+        "chip_thickness_ref_m": 1e-3,  # the paper's K is in mm units (Table 2)
+        "contact_stiffness_N_per_m": f["contact_stiffness_N_per_um"] * 1e6,
+        "dt_s": dt,
+        "table_speed_m_per_s": vw,
+        "omega_rad_per_s": w["speed_rpm"] * 2 * math.pi / 60.0,
+    }

@@ -1,0 +1,221 @@
+"""ctypes binding to libgrind (the C library does all the numerics; Python only drives it).
+
+The struct mirrors below follow libgrind/include/grind/grind.h field by field; on load
+their sizes are checked against grind_sizeof_*(), so a header change that is not mirrored
+here fails loudly instead of corrupting memory.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .config import ROOT
+
+
+class GrindError(RuntimeError):
+    """A libgrind call failed; the message is the library's own."""
+
+
+class Config(C.Structure):
+    _fields_ = [
+        ("wheel_diameter_m", C.c_double),
+        ("wheel_width_m", C.c_double),
+        ("wheel_spin", C.c_int),
+        ("workpiece_length_m", C.c_double),
+        ("workpiece_width_m", C.c_double),
+        ("dx_m", C.c_double),
+        ("dy_m", C.c_double),
+        ("max_grid_bytes", C.c_double),
+        ("K_J_per_m3", C.c_double),
+        ("n", C.c_double),
+        ("mu", C.c_double),
+        ("chip_thickness_ref_m", C.c_double),
+        ("contact_stiffness_N_per_m", C.c_double),
+        ("dt_s", C.c_double),
+        ("filter_tau_s", C.c_double),
+    ]
+
+
+class Model(C.Structure):
+    _fields_ = [
+        ("cfg", Config),
+        ("nx", C.c_int),
+        ("ny", C.c_int),
+        ("radius_m", C.c_double),
+        ("wheel_cols", C.c_int),
+        ("max_rows", C.c_int),
+        ("eps", C.c_double),
+        ("ec_scale", C.c_double),
+        ("contact_compliance_m_per_N", C.c_double),
+        ("filter_alpha", C.c_double),
+    ]
+
+
+class Pose(C.Structure):
+    _fields_ = [("x_m", C.c_double), ("y_m", C.c_double), ("z_m", C.c_double),
+                ("omega_rad_per_s", C.c_double)]
+
+
+class Output(C.Structure):
+    _fields_ = [(n, C.c_double) for n in (
+        "fn_N", "ft_N", "fx_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
+        "contact_deflection_m", "engaged_cells")]
+
+
+WARN_COUNT = 2
+
+
+class State(C.Structure):
+    _fields_ = [
+        ("z", C.POINTER(C.c_float)),
+        ("z_datum_m", C.c_double),
+        ("z_top_m", C.c_double),
+        ("wheel_z", C.c_void_p),
+        ("w_sin", C.c_void_p),
+        ("w_cos", C.c_void_p),
+        ("strip_dv", C.c_void_p),
+        ("strip_sin", C.c_void_p),
+        ("strip_cos", C.c_void_p),
+        ("strip_cells", C.c_void_p),
+        ("raw", Output),
+        ("out", Output),
+        ("step", C.c_int64),
+        ("removed_m3", C.c_double),
+        ("warnings", C.c_int64 * WARN_COUNT),
+    ]
+
+
+class Pass(C.Structure):
+    _fields_ = [("x_m", C.c_double), ("z_m", C.c_double), ("table_speed_m_per_s", C.c_double),
+                ("omega_rad_per_s", C.c_double), ("direction", C.c_int)]
+
+
+REC_COLS = ["t_s", "y_m", "z_m", "fn_N", "ft_N", "fx_N", "fy_N", "fz_N", "torque_Nm",
+            "mrr_m3_per_s", "engaged_cells", "contact_deflection_m", "fn_raw_N", "ft_raw_N"]
+
+
+def _find_library() -> Path:
+    env = os.environ.get("GRIND_LIB")
+    candidates = [Path(env)] if env else []
+    candidates += [ROOT / "build" / "libgrind" / "libgrind.so"]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise GrindError("libgrind.so not found (looked in: " + ", ".join(map(str, candidates))
+                     + "); build it first with ./grind build")
+
+
+def _load() -> C.CDLL:
+    lib = C.CDLL(str(_find_library()))
+    P = C.POINTER
+    sig = {
+        "grind_config_default": (None, [P(Config)]),
+        "grind_model_make": (C.c_int, [P(Config), P(Model), C.c_char_p, C.c_size_t]),
+        "grind_state_make": (P(State), [P(Model), C.c_char_p, C.c_size_t]),
+        "grind_state_free": (None, [P(State)]),
+        "grind_state_reset": (None, [P(Model), P(State)]),
+        "grind_step": (C.c_int, [P(Model), P(State), P(Pose)]),
+        "grind_filter_tau_eq11": (C.c_int, [C.c_double, C.c_double, C.c_double, C.c_double,
+                                            P(C.c_double), P(C.c_double)]),
+        "grind_zbuffer_rebase": (None, [P(Model), P(State), C.c_double]),
+        "grind_zbuffer_heights": (None, [P(Model), P(State), P(C.c_double)]),
+        "grind_zbuffer_removed_volume": (C.c_double, [P(Model), P(State)]),
+        "grind_pass_steps": (C.c_int64, [P(Model), P(Pass)]),
+        "grind_pass_y_start": (C.c_double, [P(Model), P(Pass)]),
+        "grind_pass_run": (C.c_int64, [P(Model), P(State), P(Pass), C.c_int64, C.c_int64,
+                                       C.c_double, P(C.c_double)]),
+        "grind_strerror": (C.c_char_p, [C.c_int]),
+        "grind_sizeof_config": (C.c_size_t, []),
+        "grind_sizeof_model": (C.c_size_t, []),
+        "grind_sizeof_state": (C.c_size_t, []),
+    }
+    for name, (res, args) in sig.items():
+        fn = getattr(lib, name)
+        fn.restype, fn.argtypes = res, args
+    for struct, fn in ((Config, lib.grind_sizeof_config), (Model, lib.grind_sizeof_model),
+                       (State, lib.grind_sizeof_state)):
+        if C.sizeof(struct) != fn():
+            raise GrindError(f"native.py's {struct.__name__} mirror has {C.sizeof(struct)} bytes, "
+                             f"the library's has {fn()}: update the mirror")
+    return lib
+
+
+_lib: C.CDLL | None = None
+
+
+def lib() -> C.CDLL:
+    global _lib
+    if _lib is None:
+        _lib = _load()
+    return _lib
+
+
+class Process:
+    """A libgrind model and state, made once; steps run in C."""
+
+    def __init__(self, si: dict[str, float], filter_tau_s: float = 0.0):
+        L = lib()
+        cfg = Config()
+        L.grind_config_default(C.byref(cfg))
+        for name, _ in Config._fields_:
+            if name in si:
+                setattr(cfg, name, si[name])
+        cfg.filter_tau_s = filter_tau_s
+        self.model = Model()
+        err = C.create_string_buffer(512)
+        rc = L.grind_model_make(C.byref(cfg), C.byref(self.model), err, len(err))
+        if rc != 0:
+            raise GrindError(err.value.decode())
+        self._state = L.grind_state_make(C.byref(self.model), err, len(err))
+        if not self._state:
+            raise GrindError(err.value.decode())
+
+    def close(self) -> None:
+        if self._state:
+            lib().grind_state_free(self._state)
+            self._state = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    @property
+    def state(self) -> State:
+        return self._state.contents
+
+    def pass_steps(self, p: Pass) -> int:
+        return int(lib().grind_pass_steps(C.byref(self.model), C.byref(p)))
+
+    def run_pass(self, p: Pass, k0: int, k1: int, t0: float) -> np.ndarray:
+        rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
+        n = lib().grind_pass_run(C.byref(self.model), self._state, C.byref(p), k0, k1, t0,
+                                 rec.ctypes.data_as(C.POINTER(C.c_double)))
+        if n < 0:
+            raise GrindError(f"grind_pass_run: {lib().grind_strerror(int(n)).decode()}")
+        return rec
+
+    def rebase(self, datum_m: float) -> None:
+        lib().grind_zbuffer_rebase(C.byref(self.model), self._state, datum_m)
+
+    def heights(self) -> np.ndarray:
+        """Absolute heights (m) as an array [nx, ny] (X traverse, Y feed)."""
+        m = self.model
+        out = np.empty((m.nx, m.ny), dtype=np.float64)
+        lib().grind_zbuffer_heights(C.byref(m), self._state,
+                                    out.ctypes.data_as(C.POINTER(C.c_double)))
+        return out
+
+    def removed_volume_m3(self) -> float:
+        return float(lib().grind_zbuffer_removed_volume(C.byref(self.model), self._state))
+
+
+def filter_tau_eq11(vw: float, dy: float, keep_hz: float, min_ratio: float) -> tuple[float, float]:
+    tau, ratio = C.c_double(), C.c_double()
+    rc = lib().grind_filter_tau_eq11(vw, dy, keep_hz, min_ratio, C.byref(tau), C.byref(ratio))
+    if rc != 0:
+        raise GrindError(f"eq. 11 not met: cell frequency / keep_hz = {ratio.value:.3g} "
+                         f"< {min_ratio:g}")
+    return tau.value, ratio.value

@@ -1,0 +1,148 @@
+"""The offline simulator: a programme of table strokes on a rigid machine.
+
+Python lays out the programme (which strokes, at which X, depth and direction) and
+writes the results; every step runs inside libgrind (grind_pass_run), so the daemons that
+follow the same passes reproduce these forces bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import native
+from .config import Config, to_si, x_positions
+
+
+@dataclass
+class Stroke:
+    index: int
+    kind: str          # "infeed" or "spark-out"
+    x_mm: float
+    depth_mm: float    # commanded depth of the wheel's lowest point below the top face
+    cut_mm: float      # depth added by this stroke at this X (0 for spark-out)
+    direction: int     # +1 or -1 along Y
+
+
+def programme(cfg: Config) -> list[Stroke]:
+    """Strokes in machine order: each infeed level crosses the workpiece in X, then the
+    spark-out strokes repeat the last level's X positions at the final depth."""
+    p = cfg["programme"]
+    xs = x_positions(cfg)
+    strokes: list[Stroke] = []
+    direction = 1
+
+    def add(kind: str, x: float, depth: float, cut: float) -> None:
+        nonlocal direction
+        strokes.append(Stroke(len(strokes), kind, x, depth, cut, direction))
+        if p["alternate"]:
+            direction = -direction
+
+    for level in range(1, p["passes"] + 1):
+        for x in xs:
+            add("infeed", x, level * p["infeed_mm"], p["infeed_mm"])
+    for _ in range(p["spark_out_passes"]):
+        for x in xs:
+            add("spark-out", x, p["passes"] * p["infeed_mm"], 0.0)
+    return strokes
+
+
+@dataclass
+class PassResult:
+    stroke: Stroke
+    t0_s: float
+    steps: int
+    window: tuple[int, int]            # steady-state step range [k0, k1) within the pass
+    means: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Result:
+    cfg: Config
+    si: dict
+    tau_s: float
+    eq11_ratio: float
+    records: np.ndarray                # rows of native.REC_COLS plus a pass column
+    passes: list[PassResult]
+    heights_m: np.ndarray              # [nx, ny]
+    removed_volume_m3: float
+    warnings: list[int]
+
+
+def steady_window(si: dict, stroke: Stroke, steps: int, y_start: float, tau_s: float,
+                  infeed_mm: float) -> tuple[int, int]:
+    """Steps during which the whole contact arc is on the workpiece and the output filter
+    has settled: the wheel's lowest point at least 5 filter time constants of travel past
+    the entry edge, and the arc's front (l_c = sqrt(2 R a) ahead of it) not yet at the
+    exit edge.  Returns (0, 0) when the pass has no such part."""
+    vw, dt, L, dy = si["table_speed_m_per_s"], si["dt_s"], si["workpiece_length_m"], si["dy_m"]
+    R = si["wheel_diameter_m"] / 2
+    lc = math.sqrt(2 * R * max(stroke.cut_mm, infeed_mm) * 1e-3)
+    margin = 5 * tau_s * vw + 2 * dy
+    if stroke.direction > 0:   # arc ahead of the lowest point, towards +Y
+        lo, hi = margin, L - lc - 2 * dy
+        k0, k1 = (lo - y_start) / (vw * dt), (hi - y_start) / (vw * dt)
+    else:                      # arc towards -Y; y falls with k
+        lo, hi = lc + 2 * dy, L - margin
+        k0, k1 = (y_start - hi) / (vw * dt), (y_start - lo) / (vw * dt)
+    k0, k1 = max(0, math.ceil(k0)), min(steps, math.floor(k1))
+    return (k0, k1) if k1 > k0 else (0, 0)
+
+
+def run(cfg: Config, progress: bool | None = None) -> Result:
+    si = to_si(cfg)
+    tau, ratio = 0.0, float("inf")
+    if cfg["filter"]["enabled"]:
+        tau, ratio = native.filter_tau_eq11(si["table_speed_m_per_s"], si["dy_m"],
+                                            cfg["filter"]["keep_hz"], cfg["filter"]["min_ratio"])
+    proc = native.Process(si, filter_tau_s=tau)
+    strokes = programme(cfg)
+    jobs = []
+    total = 0
+    for s in strokes:
+        p = native.Pass(x_m=s.x_mm * 1e-3, z_m=-s.depth_mm * 1e-3,
+                        table_speed_m_per_s=si["table_speed_m_per_s"],
+                        omega_rad_per_s=si["omega_rad_per_s"], direction=s.direction)
+        n = proc.pass_steps(p)
+        jobs.append((s, p, n))
+        total += n
+    every = cfg["output"]["record_every"]
+    show = cfg["output"]["progress"] if progress is None else progress
+    bar = None
+    if show and total > 200_000:
+        from tqdm import tqdm
+        bar = tqdm(total=total, unit="step", unit_scale=True, desc="grinding",
+                   file=sys.stderr, disable=not sys.stderr.isatty() and progress is None)
+    chunk = 50_000
+    t = 0.0
+    blocks = []
+    results: list[PassResult] = []
+    for s, p, n in jobs:
+        proc.rebase(p.z_m)  # keep the float heights small near the cut
+        rec_pass = np.empty((n, len(native.REC_COLS)), dtype=np.float64)
+        for k in range(0, n, chunk):
+            k1 = min(n, k + chunk)
+            rec_pass[k:k1] = proc.run_pass(p, k, k1, t)
+            if bar:
+                bar.update(k1 - k)
+        y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
+        win = steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
+        pr = PassResult(s, t, n, win)
+        if win[1] > win[0]:
+            seg = rec_pass[win[0]:win[1]]
+            for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
+                         "fn_raw_N", "ft_raw_N", "contact_deflection_m"):
+                pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
+        results.append(pr)
+        keep = rec_pass[::every]
+        blocks.append(np.column_stack([keep, np.full(len(keep), s.index)]))
+        t += n * si["dt_s"]
+    if bar:
+        bar.close()
+    st = proc.state
+    return Result(cfg, si, tau, ratio, np.vstack(blocks), results, proc.heights(),
+                  proc.removed_volume_m3(), list(st.warnings))
+
