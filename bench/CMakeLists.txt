@@ -1,1 +1,7 @@
-
+# Benchmarks that print figures (see README.md).  grind-bench-process times the process
+# core's step on the paper's reference grid.  Linked statically so that the binary can be
+# copied and run anywhere; the step's code is the same as in the shared library.
+add_executable(grind-bench-process bench_process.c)
+target_link_libraries(grind-bench-process PRIVATE grind::grind_static)
+target_compile_definitions(grind-bench-process PRIVATE _DEFAULT_SOURCE
+  GRIND_BENCH_BUILD="${CMAKE_BUILD_TYPE} build, ${CMAKE_C_COMPILER_ID} ${CMAKE_C_COMPILER_VERSION}, GRIND_NATIVE=${GRIND_NATIVE}")

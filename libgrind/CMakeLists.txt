@@ -57,6 +57,9 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/grindConfigVersion.
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/grindConfig.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/grindConfigVersion.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grind)
+# The .pc file locates the prefix relative to itself, so an install can be moved.
+file(RELATIVE_PATH GRIND_PC_TO_PREFIX ${CMAKE_INSTALL_FULL_LIBDIR}/pkgconfig
+     ${CMAKE_INSTALL_PREFIX})
 configure_file(grind.pc.in ${CMAKE_CURRENT_BINARY_DIR}/grind.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/grind.pc
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

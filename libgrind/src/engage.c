@@ -15,8 +15,27 @@
 
 #include <math.h>
 
+/* How far behind the wheel's lowest point (towards where it came from) rows may still be
+ * cut, or a negative number when all of them may.  After a step every row of its
+ * footprint lies at or below that step's wheel profile (the cut made it so, and rows the
+ * step skipped satisfied it already).  Travelling by dY > 0 with the lowest point at most
+ * `drop` lower than before, a row |u| behind the new lowest point had been behind by
+ * |u| - dY, and the wheel profile there rose by at least (2|u| dY - dY^2) / 2R (the arc
+ * rises at least as fast as its parabola); it cannot cut that row if this exceeds drop,
+ * i.e. beyond |u| = drop R / dY + dY / 2.  Valid only while X and the direction of travel
+ * stay the same and the step is shorter than half the footprint. */
+static double trailing_reach(const grind_model* m, const grind_state* s, const grind_pose* p,
+                             double half, double lift_m) {
+  if (!s->trail_valid || p->x_m != s->prev_x_m) return -1;
+  double step_y = p->y_m - s->prev_y_m, dist = fabs(step_y);
+  if (dist == 0 || (step_y > 0) != (s->prev_dir > 0) || dist > 0.5 * half) return -1;
+  double drop = s->prev_zeff_m - (p->z_m + lift_m);
+  if (drop < 0) drop = 0;
+  return drop * m->radius_m / dist + dist + 2 * m->cfg.dy_m;
+}
+
 int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose* p,
-                         grind_footprint* fp) {
+                         double lift_m, grind_footprint* fp) {
   const double R = m->radius_m, dx = m->cfg.dx_m, dy = m->cfg.dy_m;
   double depth = s->z_top_m - p->z_m;
   if (depth <= 0) return 0;
@@ -25,7 +44,15 @@ int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose*
   long ix0 = lround(p->x_m / dx), ix1 = ix0 + m->wheel_cols;
   if (ix0 < 0) ix0 = 0;
   if (ix1 > m->nx) ix1 = m->nx;
-  double lo = floor((p->y_m - half) / dy - 0.5), hi = ceil((p->y_m + half) / dy - 0.5) + 1;
+  double ylo = p->y_m - half, yhi = p->y_m + half;
+  double reach = lift_m >= 0 ? trailing_reach(m, s, p, half, lift_m) : -1;
+  fp->trimmed = 0;
+  if (reach >= 0 && reach < half) {
+    fp->trimmed = 1;
+    if (p->y_m > s->prev_y_m) ylo = p->y_m - reach;
+    else yhi = p->y_m + reach;
+  }
+  double lo = floor(ylo / dy - 0.5), hi = ceil(yhi / dy - 0.5) + 1;
   if (lo < 0) lo = 0;
   if (hi > m->ny) hi = m->ny;
   if (ix1 <= ix0 || hi <= lo) return 0;
@@ -104,6 +131,7 @@ void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprin
                       float lift_m, int write) {
   const double area = m->cfg.dx_m * m->cfg.dy_m;
   const int n = fp->iy1 - fp->iy0;
+  s->cells_swept += (int64_t)n * (fp->ix1 - fp->ix0);
   for (int ix = fp->ix0; ix < fp->ix1; ix++) {
     float acc[4];
     float* col = s->z + (size_t)ix * (size_t)m->ny + (size_t)fp->iy0;

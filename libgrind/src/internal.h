@@ -15,13 +15,16 @@
 typedef struct grind_footprint {
   int ix0, ix1;        /* columns [ix0, ix1) under the wheel */
   int iy0, iy1;        /* rows [iy0, iy1) whose wheel height is below z_top */
+  int trimmed;         /* rows behind the lowest point were left out (see engage.c) */
 } grind_footprint;
 
 /* engage.c */
 /* Finds the rows and columns under the wheel at pose p and fills s->wheel_z, s->w_sin and
- * s->w_cos for rows [iy0, iy1).  Returns 0 when nothing can be touched (empty footprint). */
+ * s->w_cos for rows [iy0, iy1).  Leaves out the trailing rows that the wheel cannot cut
+ * if it is lifted by at least lift_m (lift_m < 0: keep every row).  Returns 0 when
+ * nothing can be touched (empty footprint). */
 int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose* p,
-                         grind_footprint* fp);
+                         double lift_m, grind_footprint* fp);
 /* Cuts (write != 0) or only measures (write == 0) the footprint with the wheel raised by
  * lift_m, filling s->strip_* for columns [ix0, ix1). */
 void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,

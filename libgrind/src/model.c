@@ -103,19 +103,35 @@ int grind_model_make(const grind_config* c, grind_model* m, char* err, size_t er
     return fail(err, errsz, "dy_m = %g: must be much finer than the wheel (<= D/4 = %g)",
                 c->dy_m, c->wheel_diameter_m / 4);
 
+  if (!(isfinite(c->max_grid_bytes) && c->max_grid_bytes >= 0))
+    return fail(err, errsz, "max_grid_bytes = %g: must be >= 0 (0: half of this machine's RAM)",
+                c->max_grid_bytes);
   double nx = round(c->workpiece_width_m / c->dx_m), ny = round(c->workpiece_length_m / c->dy_m);
+  if (!(nx >= 1 && ny >= 2) || nx > 1e9 || ny > 2e9)
+    return fail(err, errsz, "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g): allowed are "
+                "1 to 1e9 columns and 2 to 2e9 rows", nx, ny, c->dx_m, c->dy_m);
   double cap = c->max_grid_bytes > 0 ? c->max_grid_bytes : 0.5 * physical_memory_bytes();
   double bytes = nx * ny * sizeof(float);
-  if (!(nx >= 1 && ny >= 2) || bytes > cap || nx > 1e9 || ny > 2e9)
-    return fail(err, errsz,
-                "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g) needs %.3g bytes; "
-                "allowed: at most %.3g bytes and at least 1 x 2 segments",
-                nx, ny, c->dx_m, c->dy_m, bytes, cap);
+  if (bytes > cap) {
+    fail(err, errsz,
+         "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g) needs %.3g bytes; allowed: at "
+         "most max_grid_bytes = %.3g bytes%s", nx, ny, c->dx_m, c->dy_m, bytes, cap,
+         c->max_grid_bytes > 0 ? "" : " (0: half of this machine's RAM)");
+    return GRIND_ENOMEM;
+  }
   if (fabs(nx * c->dx_m - c->workpiece_width_m) > 1e-9 * c->workpiece_width_m + 1e-12 ||
       fabs(ny * c->dy_m - c->workpiece_length_m) > 1e-9 * c->workpiece_length_m + 1e-12)
     return fail(err, errsz,
                 "workpiece %g x %g m is not a whole number of cells dx_m = %g, dy_m = %g",
                 c->workpiece_width_m, c->workpiece_length_m, c->dx_m, c->dy_m);
+  /* The wheel covers whole columns: a width that is not a multiple of dx would be rounded
+   * to one, changing the force by up to dx/b and breaking mesh independence. */
+  double cols = c->wheel_width_m / c->dx_m;
+  if (fabs(cols - round(cols)) > 1e-6 * cols)
+    return fail(err, errsz,
+                "dx_m = %g does not divide wheel_width_m = %g into whole columns (%.4g); "
+                "allowed are dx_m = wheel_width_m / N for a whole N", c->dx_m,
+                c->wheel_width_m, cols);
 
   memset(m, 0, sizeof *m);
   m->cfg = *c;
@@ -180,7 +196,11 @@ void grind_state_reset(const grind_model* m, grind_state* s) {
   s->z_top_m = 0;
   memset(&s->raw, 0, sizeof s->raw);
   memset(&s->out, 0, sizeof s->out);
+  s->trail_valid = 0;
+  s->prev_dir = 0;
+  s->prev_x_m = s->prev_y_m = s->prev_zeff_m = s->prev_lift_m = 0;
   s->step = 0;
+  s->cells_swept = 0;
   s->removed_m3 = 0;
   memset(s->warnings, 0, sizeof s->warnings);
 }
@@ -191,7 +211,14 @@ void grind_state_copy(const grind_model* m, grind_state* d, const grind_state* s
   d->z_top_m = s->z_top_m;
   d->raw = s->raw;
   d->out = s->out;
+  d->trail_valid = s->trail_valid;
+  d->prev_dir = s->prev_dir;
+  d->prev_x_m = s->prev_x_m;
+  d->prev_y_m = s->prev_y_m;
+  d->prev_zeff_m = s->prev_zeff_m;
+  d->prev_lift_m = s->prev_lift_m;
   d->step = s->step;
+  d->cells_swept = s->cells_swept;
   d->removed_m3 = s->removed_m3;
   memcpy(d->warnings, s->warnings, sizeof s->warnings);
 }

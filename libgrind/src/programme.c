@@ -39,6 +39,7 @@ void grind_pass_pose(const grind_model* m, const grind_pass* pass, int64_t k, gr
 
 int64_t grind_pass_run(const grind_model* m, grind_state* s, const grind_pass* pass,
                        int64_t k0, int64_t k1, double t0_s, double* rec) {
+  if (k1 < k0) return GRIND_ERANGE;
   for (int64_t k = k0; k < k1; k++) {
     grind_pose p;
     grind_pass_pose(m, pass, k, &p);

@@ -24,27 +24,45 @@ static int pose_ok(const grind_pose* p) {
          isfinite(p->omega_rad_per_s) && p->omega_rad_per_s > 0;
 }
 
-/* Solves delta = c * Fn(delta) on the footprint (nothing is cut) and returns delta. */
-static double solve_contact(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                            double omega, double c) {
+/* Measures the footprint with the wheel lifted by x: g(x) = x - c Fn(x) and g'(x). */
+static double measure(const grind_model* m, grind_state* s, const grind_footprint* fp,
+                      double omega, double c, double x, double* gp) {
   grind_output tmp;
   double dfn;
-  grind_engage_cut(m, s, fp, 0.0f, 0);
-  double f0 = grind_force_eval(m, s, fp, omega, &tmp, &dfn);
-  if (!(f0 > 0)) return 0.0;
-  double lo = 0, hi = c * f0, x = 0, g = -c * f0, gp = 1 - c * dfn;
-  const double tol = fmax(1e-13, 1e-7 * hi);
+  grind_engage_cut(m, s, fp, (float)x, 0);
+  double f = grind_force_eval(m, s, fp, omega, &tmp, &dfn);
+  *gp = 1 - c * dfn;
+  return x - c * f;
+}
+
+/* Solves delta = c * Fn(delta) on the footprint (nothing is cut) and returns delta.
+ * g(x) = x - c Fn(x) rises (Fn falls as the wheel lifts), g(0) <= 0, and from any x0 with
+ * g(x0) < 0 the point x0 + c Fn(x0) has g >= 0: one measurement at the warm start x0 (the
+ * previous step's lift) brackets the root, and Newton with bisection as a safeguard
+ * finishes it, usually in one or two more measurements in a steady cut. */
+static double solve_contact(const grind_model* m, grind_state* s, const grind_footprint* fp,
+                            double omega, double c, double x0) {
+  double gp, x = x0 > 0 ? x0 : 0;
+  double g = measure(m, s, fp, omega, c, x, &gp);
+  double lo, hi;
+  if (g < 0) {
+    lo = x;
+    hi = x - g; /* x + c Fn(x) */
+  } else {
+    if (x == 0) return 0; /* nothing to cut: Fn(0) = 0 */
+    lo = 0;
+    hi = x;
+  }
+  const double tol = fmax(1e-13, 1e-7 * (x - g > 0 ? x - g : x));
   for (int it = 0; it < 40; it++) {
-    double next = x - g / gp;                 /* Newton on g(x) = x - c Fn(x), g' >= 1 */
+    if (fabs(g) <= tol || hi - lo <= 1e-13) return x;
+    double next = x - g / gp;                 /* Newton on g, g' >= 1 */
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi); /* keep inside the bracket */
     double step = fabs(next - x);
     x = next;
-    grind_engage_cut(m, s, fp, (float)x, 0);
-    double f = grind_force_eval(m, s, fp, omega, &tmp, &dfn);
-    g = x - c * f;
-    gp = 1 - c * dfn;
+    g = measure(m, s, fp, omega, c, x, &gp);
     if (g < 0) lo = x; else hi = x;
-    if (fabs(g) <= tol || step <= 1e-13 || hi - lo <= 1e-13) return x;
+    if (step <= 1e-13) return x;
   }
   s->warnings[GRIND_WARN_CONTACT_NOCONV]++;
   return x;
@@ -54,18 +72,39 @@ int grind_step_compliant(const grind_model* m, grind_state* s, const grind_pose*
                          double extra_compliance) {
   if (!pose_ok(p) || !(isfinite(extra_compliance) && extra_compliance >= 0)) {
     s->warnings[GRIND_WARN_NONFINITE]++;
+    s->trail_valid = 0;
     return GRIND_ENUMERIC;
   }
   grind_footprint fp;
   memset(&s->raw, 0, sizeof s->raw);
-  if (grind_engage_prepare(m, s, p, &fp)) {
-    const double c = m->contact_compliance_m_per_N + extra_compliance;
-    double lift = c > 0 ? solve_contact(m, s, &fp, p->omega_rad_per_s, c) : 0.0;
+  const double c = m->contact_compliance_m_per_N + extra_compliance;
+  double lift = 0;
+  /* Trim the trailing rows assuming the lift will not fall far below the previous one;
+   * if it does, measure again with every row (rare: the lift changes slowly). */
+  double assumed = c > 0 ? fmax(0.0, s->prev_lift_m * (1 - 1e-3) - 1e-10) : 0.0;
+  int engaged = grind_engage_prepare(m, s, p, assumed, &fp);
+  if (engaged && c > 0) {
+    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, c, s->prev_lift_m);
+    if (fp.trimmed && lift < assumed) {
+      grind_engage_prepare(m, s, p, -1, &fp);
+      lift = solve_contact(m, s, &fp, p->omega_rad_per_s, c, lift);
+    }
+  }
+  if (engaged) {
     grind_engage_cut(m, s, &fp, (float)lift, 1);
     grind_force_eval(m, s, &fp, p->omega_rad_per_s, &s->raw, NULL);
     s->raw.contact_deflection_m = lift;
     s->removed_m3 += s->raw.mrr_m3_per_s * m->cfg.dt_s;
   }
+  /* What the next step may rely on (engage.c, trailing_reach). */
+  double step_y = p->y_m - s->prev_y_m;
+  s->trail_valid = s->step > 0 && p->x_m == s->prev_x_m && step_y != 0 &&
+                   (step_y > 0) == (s->prev_dir > 0);
+  if (step_y != 0) s->prev_dir = step_y > 0 ? 1 : -1;
+  s->prev_x_m = p->x_m;
+  s->prev_y_m = p->y_m;
+  s->prev_zeff_m = p->z_m + lift;
+  s->prev_lift_m = lift;
   grind_filter_apply(m, s);
   s->step++;
   return GRIND_OK;

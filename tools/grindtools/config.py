@@ -199,6 +199,11 @@ def check_consistency(cfg: Config) -> None:
     if g["dx_mm"] > w["width_mm"]:
         raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g} is coarser than the wheel "
                           f"(wheel.width_mm = {w['width_mm']:g}): allowed is <= the wheel width")
+    cols = w["width_mm"] / g["dx_mm"]
+    if abs(cols - round(cols)) > 1e-6 * cols:
+        raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g} does not divide wheel.width_mm = "
+                          f"{w['width_mm']:g} into whole columns ({cols:.4g}): allowed are "
+                          "values wheel.width_mm / N for a whole N (e.g. 1, 0.5, 0.25 for 57)")
     for key, size, cell in (("dx_mm", wp["width_mm"], g["dx_mm"]),
                             ("dy_mm", wp["length_mm"], g["dy_mm"])):
         cells = size / cell

@@ -83,7 +83,14 @@ class State(C.Structure):
         ("strip_cells", C.c_void_p),
         ("raw", Output),
         ("out", Output),
+        ("trail_valid", C.c_int),
+        ("prev_dir", C.c_int),
+        ("prev_x_m", C.c_double),
+        ("prev_y_m", C.c_double),
+        ("prev_zeff_m", C.c_double),
+        ("prev_lift_m", C.c_double),
         ("step", C.c_int64),
+        ("cells_swept", C.c_int64),
         ("removed_m3", C.c_double),
         ("warnings", C.c_int64 * WARN_COUNT),
     ]
@@ -219,3 +226,102 @@ def filter_tau_eq11(vw: float, dy: float, keep_hz: float, min_ratio: float) -> t
         raise GrindError(f"eq. 11 not met: cell frequency / keep_hz = {ratio.value:.3g} "
                          f"< {min_ratio:g}")
     return tau.value, ratio.value
+
+
+# ---- the closed loop (grind/loop.h) ----
+
+class Effect(C.Structure):
+    _fields_ = [("name", C.c_char_p), ("self", C.c_void_p), ("pose", C.c_void_p),
+                ("compliance", C.c_void_p), ("force", C.c_void_p), ("reset", C.c_void_p)]
+
+
+class LoopOut(C.Structure):
+    _fields_ = [("pose", Pose), ("disp_y_m", C.c_double), ("disp_z_m", C.c_double),
+                ("force_y_N", C.c_double), ("force_z_N", C.c_double),
+                ("extra_compliance_m_per_N", C.c_double)]
+
+
+MAX_EFFECTS = 16
+
+
+class Loop(C.Structure):
+    _fields_ = [("model", C.c_void_p), ("state", C.c_void_p), ("dyn", C.c_void_p),
+                ("D", C.c_double * 4), ("neffects", C.c_int),
+                ("effects", Effect * MAX_EFFECTS), ("diverge_limit_m", C.c_double),
+                ("step", C.c_int64), ("t_s", C.c_double), ("wheel_angle_rad", C.c_double),
+                ("u_prev", C.c_double * 2), ("u_effects", C.c_double * 2), ("out", LoopOut)]
+
+
+class Unbalance(C.Structure):
+    _fields_ = [("eccentricity_m", C.c_double), ("wheel_mass_kg", C.c_double),
+                ("phase_rad", C.c_double)]
+
+
+class Runout(C.Structure):
+    _fields_ = [("amplitude_m", C.c_double), ("phase_rad", C.c_double)]
+
+
+def _bind_loop() -> C.CDLL:
+    L = lib()
+    if not getattr(L, "_loop_bound", False):
+        P = C.POINTER
+        L.grind_sizeof_loop.restype, L.grind_sizeof_loop.argtypes = C.c_size_t, []
+        if C.sizeof(Loop) != L.grind_sizeof_loop():
+            raise GrindError(f"native.py's Loop mirror has {C.sizeof(Loop)} bytes, the "
+                             f"library's has {L.grind_sizeof_loop()}: update the mirror")
+        L.grind_loop_init.restype = C.c_int
+        L.grind_loop_init.argtypes = [P(Loop), P(Model), P(State), C.c_void_p, C.c_char_p, C.c_size_t]
+        L.grind_loop_add_effect.restype, L.grind_loop_add_effect.argtypes = C.c_int, [P(Loop), P(Effect)]
+        L.grind_loop_run_pass.restype = C.c_int64
+        L.grind_loop_run_pass.argtypes = [P(Loop), P(Pass), C.c_int64, C.c_int64, C.c_double, P(C.c_double)]
+        L.grind_effect_unbalance.restype, L.grind_effect_unbalance.argtypes = Effect, [P(Unbalance)]
+        L.grind_effect_runout.restype, L.grind_effect_runout.argtypes = Effect, [P(Runout)]
+        L.grind_zbuffer_set_heights.restype = None
+        L.grind_zbuffer_set_heights.argtypes = [P(Model), P(State), P(C.c_double)]
+        L._loop_bound = True
+    return L
+
+
+class ClosedLoop:
+    """A process with a structure (or none: rigid) and effects, stepped by libgrind."""
+
+    def __init__(self, proc: Process, dyn_handle=None, diverge_limit_m: float = 1e-3):
+        L = _bind_loop()
+        self.proc = proc
+        self.loop = Loop()
+        self._keep: list = []
+        err = C.create_string_buffer(512)
+        if L.grind_loop_init(C.byref(self.loop), C.byref(proc.model), proc._state, dyn_handle,
+                             err, len(err)):
+            raise GrindError(err.value.decode())
+        self.loop.diverge_limit_m = diverge_limit_m
+
+    def add_unbalance(self, eccentricity_m: float, mass_kg: float, phase_rad: float) -> None:
+        ub = Unbalance(eccentricity_m, mass_kg, phase_rad)
+        self._keep.append(ub)
+        e = _bind_loop().grind_effect_unbalance(C.byref(ub))
+        _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e))
+
+    def add_runout(self, amplitude_m: float, phase_rad: float) -> None:
+        r = Runout(amplitude_m, phase_rad)
+        self._keep.append(r)
+        e = _bind_loop().grind_effect_runout(C.byref(r))
+        _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e))
+
+    def run_pass(self, p: Pass, k0: int, k1: int, t0: float) -> np.ndarray:
+        rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
+        n = _bind_loop().grind_loop_run_pass(C.byref(self.loop), C.byref(p), k0, k1, t0,
+                                             rec.ctypes.data_as(C.POINTER(C.c_double)))
+        if n < 0:
+            raise GrindError(f"closed loop stopped at t = {self.loop.t_s:.6f} s (loop step "
+                             f"{self.loop.step}): {lib().grind_strerror(int(n)).decode()}; "
+                             "the structure's displacement left machine.diverge_limit_mm or "
+                             "was not finite: the coupling went unstable")
+        return rec
+
+
+def set_heights(proc: Process, heights_m: np.ndarray) -> None:
+    h = np.ascontiguousarray(heights_m, dtype=np.float64)
+    assert h.shape == (proc.model.nx, proc.model.ny)
+    _bind_loop().grind_zbuffer_set_heights(C.byref(proc.model), proc._state,
+                                           h.ctypes.data_as(C.POINTER(C.c_double)))

@@ -182,7 +182,18 @@ typedef struct grind_state {
   grind_output raw;       /* this step, before the output filter */
   grind_output out;       /* this step, after the output filter (eq. 11) */
 
+  /* What the previous step left, so that the next can skip work it cannot need: the
+   * trailing rows behind the wheel's lowest point (already cut to the previous wheel
+   * profile, which the current one does not undercut unless the wheel went down) and a
+   * warm start for the contact solve.  trail_valid is 0 after make, reset, set_heights and
+   * whenever X or the direction of travel changes. */
+  int trail_valid;
+  int prev_dir;           /* sign of the previous step's Y travel */
+  double prev_x_m, prev_y_m, prev_zeff_m; /* previous pose; zeff includes the lift */
+  double prev_lift_m;
+
   int64_t step;           /* steps taken since make or reset */
+  int64_t cells_swept;    /* segments visited by the cut and measuring loops (benchmarks) */
   double removed_m3;      /* volume removed since make or reset */
   int64_t warnings[GRIND_WARN_COUNT];
 } grind_state;
@@ -204,6 +215,10 @@ GRIND_API double grind_zbuffer_height(const grind_model* m, const grind_state* s
                                       int iy);
 /* Writes every absolute segment height into dst ([nx][ny], column-major like s->z). */
 GRIND_API void grind_zbuffer_heights(const grind_model* m, const grind_state* s, double* dst);
+/* Sets every absolute segment height from src ([nx][ny], column-major), e.g. a surface
+ * left by an earlier operation; z_top_m becomes the highest of them.  Allocates nothing. */
+GRIND_API void grind_zbuffer_set_heights(const grind_model* m, grind_state* s,
+                                         const double* src);
 /* Volume (m^3) between the reference plane z = 0 and the current surface, summed. */
 GRIND_API double grind_zbuffer_removed_volume(const grind_model* m, const grind_state* s);
 
