@@ -51,3 +51,7 @@ add_test(NAME downstream_pkg_config
   COMMAND bash ${CMAKE_SOURCE_DIR}/tests/downstream/run.sh ${CMAKE_BINARY_DIR}
           ${CMAKE_INSTALL_LIBDIR} "${CMAKE_C_COMPILER}" "${CMAKE_GENERATOR}" pkg-config)
 set_tests_properties(downstream_find_package downstream_pkg_config PROPERTIES TIMEOUT 300)
+# Both install the same build tree (cmake --install writes install_manifest.txt there):
+# never at the same time.
+set_tests_properties(downstream_find_package downstream_pkg_config
+  PROPERTIES RESOURCE_LOCK grind_build_install)
