@@ -5,3 +5,4 @@ add_executable(grind-bench-process bench_process.c)
 target_link_libraries(grind-bench-process PRIVATE grind::grind_static)
 target_compile_definitions(grind-bench-process PRIVATE _DEFAULT_SOURCE
   GRIND_BENCH_BUILD="${CMAKE_BUILD_TYPE} build, ${CMAKE_C_COMPILER_ID} ${CMAKE_C_COMPILER_VERSION}, GRIND_NATIVE=${GRIND_NATIVE}")
+include(${CMAKE_CURRENT_SOURCE_DIR}/dynamics.cmake)

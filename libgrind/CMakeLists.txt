@@ -8,6 +8,10 @@ set(GRIND_SOURCES
   src/filter.c
   src/step.c
   src/programme.c
+  # machine dynamics (see the block "Machine dynamics" below)
+  src/dynamics.c
+  src/dynamics_sundials.c
+  src/linalg_eigen.cpp
 )
 
 # The step's inner loops are written for the vectoriser: `omp simd` reductions (no
@@ -18,6 +22,42 @@ if(GRIND_NATIVE)
 endif()
 
 find_library(MATH_LIBRARY m REQUIRED)
+
+# ---------------------------------------------------------------------------------------
+# Machine dynamics (dynamics.c, dynamics_sundials.c, linalg_eigen.cpp): dependencies.
+# Eigen (headers only) for the one C++17 file, the extern "C" shim linalg_eigen.cpp;
+# SUNDIALS 6 CVODE with a sparse matrix and the KLU solver, and KLU itself (static
+# compliance, frequency response).  Found as plain library paths, never imported targets,
+# so that the installed grindTargets.cmake names only files a downstream project has.
+enable_language(CXX)
+find_path(GRIND_EIGEN3_INCLUDE_DIR NAMES Eigen/Core unsupported/Eigen/MatrixFunctions
+          PATH_SUFFIXES eigen3 REQUIRED)
+find_path(GRIND_KLU_INCLUDE_DIR NAMES klu.h PATH_SUFFIXES suitesparse REQUIRED)
+find_package(SUNDIALS CONFIG QUIET)   # Debian ships the config: its version and location
+if(SUNDIALS_FOUND)
+  if(SUNDIALS_VERSION VERSION_LESS 6 OR NOT SUNDIALS_VERSION VERSION_LESS 7)
+    message(FATAL_ERROR "libgrind needs SUNDIALS 6.x (found ${SUNDIALS_VERSION})")
+  endif()
+  get_filename_component(GRIND_SUNDIALS_HINT "${SUNDIALS_DIR}/../.." ABSOLUTE)
+endif()
+find_path(GRIND_SUNDIALS_INCLUDE_DIR NAMES cvode/cvode.h sunlinsol/sunlinsol_klu.h
+          HINTS ${GRIND_SUNDIALS_HINT}/../include ${GRIND_SUNDIALS_HINT}/../../include
+          REQUIRED)
+set(GRIND_DYN_LIBRARIES)
+foreach(lib sundials_cvode sundials_nvecserial sundials_sunmatrixsparse
+            sundials_sunlinsolklu klu)
+  find_library(GRIND_LIB_${lib} NAMES ${lib} HINTS ${GRIND_SUNDIALS_HINT} REQUIRED)
+  list(APPEND GRIND_DYN_LIBRARIES ${GRIND_LIB_${lib}})
+endforeach()
+# The static library carries C++ object code: its users link the C++ runtime too.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set(GRIND_CXX_RUNTIME stdc++)
+elseif(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  set(GRIND_CXX_RUNTIME c++)
+endif()
+# For grind.pc's Libs.private (static linking through pkg-config).
+set(GRIND_PC_LIBS_PRIVATE "-lsundials_cvode -lsundials_nvecserial -lsundials_sunmatrixsparse -lsundials_sunlinsolklu -lklu -l${GRIND_CXX_RUNTIME} -lm")
+# ---------------------------------------------------------------------------------------
 
 foreach(kind shared static)
   if(kind STREQUAL "shared")
@@ -40,6 +80,23 @@ foreach(kind shared static)
   target_link_libraries(${tgt} PUBLIC ${MATH_LIBRARY})
   set_target_properties(${tgt} PROPERTIES EXPORT_NAME ${tgt})
 endforeach()
+
+# ---------------------------------------------------------------------------------------
+# Machine dynamics: compile and link settings for both targets.  The dependencies are
+# PRIVATE: the shared library records them itself (DT_NEEDED); for the static one CMake
+# still exports them in INTERFACE_LINK_LIBRARIES (absolute paths, and stdc++ as
+# $<LINK_ONLY:stdc++>), which the installed package can name without any imported target.
+# No SUNDIALS, KLU or Eigen header reaches the public API.
+foreach(tgt grind grind_static)
+  set_target_properties(${tgt} PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON
+                                          CXX_EXTENSIONS OFF CXX_VISIBILITY_PRESET hidden
+                                          VISIBILITY_INLINES_HIDDEN ON)
+  target_include_directories(${tgt} SYSTEM PRIVATE ${GRIND_EIGEN3_INCLUDE_DIR}
+                                                   ${GRIND_SUNDIALS_INCLUDE_DIR}
+                                                   ${GRIND_KLU_INCLUDE_DIR})
+  target_link_libraries(${tgt} PRIVATE ${GRIND_DYN_LIBRARIES} ${GRIND_CXX_RUNTIME})
+endforeach()
+# ---------------------------------------------------------------------------------------
 
 include(CMakePackageConfigHelpers)
 install(TARGETS grind grind_static EXPORT grindTargets

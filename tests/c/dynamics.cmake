@@ -1,0 +1,31 @@
+# The machine dynamics' C tests (libgrind/src/dynamics*.c, linalg_eigen.cpp), all named
+# dyn_*.  Expected values are closed forms computed inside the tests; each file carries
+# its own small CHECK harness.  test_dynamics runs one case per ctest (its argv[1]);
+# test_dynamics_alloc and test_linalg link the static library (the allocator counters
+# must see libgrind's calls; the Eigen shim is private, its header in libgrind/src).
+
+add_executable(test_dynamics ${CMAKE_CURRENT_LIST_DIR}/test_dynamics.c)
+target_link_libraries(test_dynamics PRIVATE grind::grind)
+target_compile_options(test_dynamics PRIVATE -Werror)
+target_compile_definitions(test_dynamics PRIVATE _DEFAULT_SOURCE) # M_PI under -std=c11
+foreach(case free step harmonic frf cvode_vs_zoh static validate nonfinite api)
+  add_test(NAME dyn_${case} COMMAND test_dynamics ${case})
+endforeach()
+
+add_executable(test_dynamics_alloc ${CMAKE_CURRENT_LIST_DIR}/test_dynamics_alloc.c)
+target_link_libraries(test_dynamics_alloc PRIVATE grind::grind_static)
+target_compile_options(test_dynamics_alloc PRIVATE -Werror -fno-builtin-malloc
+                                                   -fno-builtin-free)
+target_compile_definitions(test_dynamics_alloc PRIVATE _DEFAULT_SOURCE)
+# Export the counting allocator from the executable (-rdynamic), so that the SUNDIALS and
+# KLU shared libraries bind their malloc calls to it too, not only libgrind's objects.
+# (The project builds with hidden visibility; the allocator must be visible to export.)
+set_target_properties(test_dynamics_alloc PROPERTIES ENABLE_EXPORTS ON
+                                                     C_VISIBILITY_PRESET default)
+add_test(NAME dyn_alloc COMMAND test_dynamics_alloc)
+
+add_executable(test_linalg ${CMAKE_CURRENT_LIST_DIR}/test_linalg.c)
+target_link_libraries(test_linalg PRIVATE grind::grind_static)
+target_include_directories(test_linalg PRIVATE ${PROJECT_SOURCE_DIR}/libgrind/src)
+target_compile_options(test_linalg PRIVATE -Werror)
+add_test(NAME dyn_linalg COMMAND test_linalg)
