@@ -8,6 +8,7 @@ set(GRIND_SOURCES
   src/filter.c
   src/step.c
   src/programme.c
+  src/loop.c
   # machine dynamics (see the block "Machine dynamics" below)
   src/dynamics.c
   src/dynamics_sundials.c

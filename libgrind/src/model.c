@@ -28,6 +28,7 @@ const char* grind_strerror(int code) {
 size_t grind_sizeof_config(void) { return sizeof(grind_config); }
 size_t grind_sizeof_model(void) { return sizeof(grind_model); }
 size_t grind_sizeof_state(void) { return sizeof(grind_state); }
+size_t grind_record_ncols(void) { return GRIND_REC_NCOLS; }
 
 void grind_config_default(grind_config* c) {
   memset(c, 0, sizeof *c);

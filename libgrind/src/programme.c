@@ -7,13 +7,16 @@
  * same poses bit for bit.
  */
 #include "internal.h"
+#include "grind/loop.h"
 
 #include <math.h>
 
-/* Half-chord of the wheel at the pass depth below the highest segment, plus two rows. */
+/* Half-chord of the wheel at the pass depth below the original top face, with 5 um to
+ * spare for a surface set above it (waviness of an earlier operation) or a structure that
+ * pushes the wheel down, plus two rows. */
 static double overrun(const grind_model* m, double z_m) {
   const double R = m->radius_m;
-  double depth = 0.0 - z_m; /* the workpiece starts flat at z = 0 and only loses height */
+  double depth = 5e-6 - z_m;
   double half = depth <= 0 ? 0 : (depth >= R ? R : sqrt(depth * (2 * R - depth)));
   return half + 2 * m->cfg.dy_m;
 }
@@ -40,29 +43,9 @@ void grind_pass_pose(const grind_model* m, const grind_pass* pass, int64_t k, gr
 int64_t grind_pass_run(const grind_model* m, grind_state* s, const grind_pass* pass,
                        int64_t k0, int64_t k1, double t0_s, double* rec) {
   if (k1 < k0) return GRIND_ERANGE;
-  for (int64_t k = k0; k < k1; k++) {
-    grind_pose p;
-    grind_pass_pose(m, pass, k, &p);
-    int rc = grind_step(m, s, &p);
-    if (rc < 0) return rc;
-    if (rec) {
-      double* r = rec + (size_t)(k - k0) * GRIND_REC_NCOLS;
-      const grind_output* o = &s->out;
-      r[GRIND_REC_T] = t0_s + (double)k * m->cfg.dt_s;
-      r[GRIND_REC_Y] = p.y_m;
-      r[GRIND_REC_Z] = p.z_m;
-      r[GRIND_REC_FN] = o->fn_N;
-      r[GRIND_REC_FT] = o->ft_N;
-      r[GRIND_REC_FX] = o->fx_N;
-      r[GRIND_REC_FY] = o->fy_N;
-      r[GRIND_REC_FZ] = o->fz_N;
-      r[GRIND_REC_TORQUE] = o->torque_Nm;
-      r[GRIND_REC_MRR] = o->mrr_m3_per_s;
-      r[GRIND_REC_CELLS] = o->engaged_cells;
-      r[GRIND_REC_DEFLECTION] = o->contact_deflection_m;
-      r[GRIND_REC_FN_RAW] = s->raw.fn_N;
-      r[GRIND_REC_FT_RAW] = s->raw.ft_N;
-    }
-  }
-  return k1 - k0;
+  /* A rigid machine is the closed loop without a structure or effects: one code path. */
+  grind_loop L;
+  int rc = grind_loop_init(&L, m, s, NULL, NULL, 0);
+  if (rc < 0) return rc;
+  return grind_loop_run_pass(&L, pass, k0, k1, t0_s, rec);
 }

@@ -3,3 +3,4 @@
 # dynamics.cmake (kept apart so that they can grow independently).
 include(${CMAKE_CURRENT_SOURCE_DIR}/process.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/dynamics.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/identify.cmake OPTIONAL)

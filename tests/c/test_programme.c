@@ -41,8 +41,10 @@ static void test_kinematics(void) {
     CHECK_CLOSE(first.y_m, grind_pass_y_start(&m, &pass), 1e-15);
     CHECK(mid.z_m == pass.z_m && mid.x_m == pass.x_m &&
           mid.omega_rad_per_s == pass.omega_rad_per_s);
-    /* not much longer than needed either: L + 2 (half + a few rows) */
-    CHECK((double)n * vdt <= L + 2 * half + 10 * c.dy_m);
+    /* not much longer than needed either: L + 2 (half-chord at the depth plus the 5 um
+     * spare of programme.c, plus a few rows) */
+    const double spare = sqrt((a + 5e-6) * (2 * R - a - 5e-6));
+    CHECK((double)n * vdt <= L + 2 * spare + 10 * c.dy_m);
   }
   grind_pass bad = fixture_pass(&k);
   bad.table_speed_m_per_s = 0;

@@ -25,7 +25,8 @@ def test_cross_feed_levels_and_spark_out_cover_the_workpiece():
     assert res.removed_volume_m3 * 1e9 == pytest.approx(a * levels * width * length, rel=0.005)
     assert np.abs(res.heights_m * 1e3 + a * levels).max() < 1e-6
     from grindtools.native import REC_COLS
-    spark = res.records[res.records[:, -1] >= 6]
+    from grindtools.sim import COLUMNS
+    spark = res.records[res.records[:, COLUMNS.index("pass")] >= 6]
     assert np.all(spark[:, REC_COLS.index("fn_raw_N")] == 0)
 
 

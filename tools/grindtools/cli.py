@@ -29,6 +29,8 @@ FLAGS = {
     "--workpiece-length-mm": "workpiece.length_mm",
     "--workpiece-width-mm": "workpiece.width_mm",
     "--record-every": "output.record_every",
+    "--machine": "machine.file",
+    "--unbalance-um": "unbalance.eccentricity_um",
 }
 
 
@@ -43,7 +45,12 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
             "  DIR/summary.json   steady-state means (fn_mean_N, ft_mean_N, torque_mean_Nm,\n"
             "                     mrr_mean_mm3_per_s), removed_volume_mm3, per-pass figures\n"
             "  DIR/surface.gsf    final z-buffer (Gwyddion Simple Field, metres)\n"
-            "  DIR/surface.png    picture of it;  DIR/forces.png  the forces\n"
+            "  DIR/surface.png    picture of it; surface_render.png a shaded relief (Fig. 6)\n"
+            "  DIR/waviness.csv   waviness profile along Y (ISO 16610-21 Gaussian filter),\n"
+            "                     its Wt and Wa in summary.json; waviness.png\n"
+            "  DIR/forces.png     forces: raw and the 40 Hz low-pass view (paper §4.2)\n"
+            "With --machine FILE the machine's compliance closes the loop (docs/machine.md);\n"
+            "[unbalance] and [runout] add a wheel unbalance and run-out.\n"
             "Configuration: params/default.toml, then each --config FILE, then flags.\n"
             "Nothing is written before the whole configuration is valid."),
     )
@@ -92,8 +99,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
         outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, "libgrind surface")
         plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
                           "ground surface (height relative to the original top face)")
+        plots.surface_render_png(tmp / "surface_render.png", res.heights_m, dx, dy,
+                                 "ground surface, shaded relief")
         plots.forces_png(tmp / "forces.png", res.records,
-                         "process-frame forces (normal Fn, tangential Ft)")
+                         "process-frame forces (normal Fn, tangential Ft)",
+                         cfg["view"]["lowpass_hz"])
+        w = outputs.waviness_of(res)
+        if w is not None:
+            x_mm = summ["waviness"]["profile_x_mm"]
+            outputs.write_waviness_csv(tmp / "waviness.csv", w)
+            plots.waviness_png(tmp / "waviness.png", w, x_mm, "waviness profile along Y")
 
     outputs.staged(out, write)
     if not args.quiet:

@@ -64,6 +64,7 @@ def _choice(*values: int) -> Key:
 
 
 BOOL = Key(bool, lambda v: True, "true or false")
+PATH = Key(str, lambda v: True, "a file path (empty: none)")
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "wheel": {
@@ -76,6 +77,27 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "length_mm": _num(0, 10000),
         "width_mm": _num(0, 10000),
         "height_mm": _num(0, 10000),
+        "initial_waviness_um": _num(0, 1000, lo_open=False),
+        "initial_waviness_wavelength_mm": _num(0, 10000),
+    },
+    "machine": {
+        "file": PATH,
+    },
+    "unbalance": {
+        "eccentricity_um": _num(0, 10000, lo_open=False),
+        "wheel_mass_kg": _num(0, 10000),
+        "phase_deg": _num(-360, 360, lo_open=False),
+    },
+    "runout": {
+        "amplitude_um": _num(0, 10000, lo_open=False),
+        "phase_deg": _num(-360, 360, lo_open=False),
+    },
+    "surface": {
+        "lambda_c_mm": _num(0, 1000),
+        "lambda_f_mm": _num(0, 10000),
+    },
+    "view": {
+        "lowpass_hz": _num(0, 1e5),
     },
     "grid": {
         "dx_mm": _num(0, 100),
@@ -117,6 +139,10 @@ Config = dict[str, dict[str, Any]]
 def _coerce(where: str, section: str, key: str, value: Any) -> Any:
     spec = SCHEMA[section][key]
     name = f"{section}.{key}"
+    if spec.kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: {name} = {value!r}: expected {spec.allowed}")
+        return value
     if spec.kind is bool:
         if isinstance(value, str) and value.lower() in ("true", "false"):
             value = value.lower() == "true"
@@ -227,6 +253,10 @@ def check_consistency(cfg: Config) -> None:
                           f"({w['width_mm']:g} mm wide) must fit on the workpiece "
                           f"({wp['width_mm']:g} mm); allowed is <= "
                           f"{wp['width_mm'] - w['width_mm']:g}")
+    s = cfg["surface"]
+    if s["lambda_c_mm"] >= s["lambda_f_mm"]:
+        raise ConfigError(f"surface.lambda_c_mm = {s['lambda_c_mm']:g} must be shorter than "
+                          f"surface.lambda_f_mm = {s['lambda_f_mm']:g}")
     vw = p["table_speed_m_per_min"] / 60.0
     if cfg["filter"]["enabled"]:
         ratio = (vw / (g["dy_mm"] * 1e-3)) / cfg["filter"]["keep_hz"]

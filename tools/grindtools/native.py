@@ -102,7 +102,8 @@ class Pass(C.Structure):
 
 
 REC_COLS = ["t_s", "y_m", "z_m", "fn_N", "ft_N", "fx_N", "fy_N", "fz_N", "torque_Nm",
-            "mrr_m3_per_s", "engaged_cells", "contact_deflection_m", "fn_raw_N", "ft_raw_N"]
+            "mrr_m3_per_s", "engaged_cells", "contact_deflection_m", "fn_raw_N", "ft_raw_N",
+            "disp_y_m", "disp_z_m"]
 
 
 def _find_library() -> Path:
@@ -139,10 +140,14 @@ def _load() -> C.CDLL:
         "grind_sizeof_config": (C.c_size_t, []),
         "grind_sizeof_model": (C.c_size_t, []),
         "grind_sizeof_state": (C.c_size_t, []),
+        "grind_record_ncols": (C.c_size_t, []),
     }
     for name, (res, args) in sig.items():
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
+    if lib.grind_record_ncols() != len(REC_COLS):
+        raise GrindError(f"native.py's REC_COLS has {len(REC_COLS)} columns, the library "
+                         f"records {lib.grind_record_ncols()}: update REC_COLS")
     for struct, fn in ((Config, lib.grind_sizeof_config), (Model, lib.grind_sizeof_model),
                        (State, lib.grind_sizeof_state)):
         if C.sizeof(struct) != fn():

@@ -20,21 +20,26 @@ import numpy as np
 from . import native
 
 CSV_COLUMNS = [
-    # (name in forces.csv, record column, scale from SI)
-    ("t_s", "t_s", 1.0),
-    ("wheel_y_mm", "y_m", 1e3),
-    ("wheel_z_mm", "z_m", 1e3),
-    ("fn_N", "fn_N", 1.0),
-    ("ft_N", "ft_N", 1.0),
-    ("fx_N", "fx_N", 1.0),
-    ("fy_N", "fy_N", 1.0),
-    ("fz_N", "fz_N", 1.0),
-    ("torque_Nm", "torque_Nm", 1.0),
-    ("mrr_mm3_per_s", "mrr_m3_per_s", 1e9),
-    ("engaged_cells", "engaged_cells", 1.0),
-    ("contact_deflection_um", "contact_deflection_m", 1e6),
-    ("fn_raw_N", "fn_raw_N", 1.0),
-    ("ft_raw_N", "ft_raw_N", 1.0),
+    # (name in forces.csv, column of sim.COLUMNS, scale from SI, printf format)
+    ("t_s", "t_s", 1.0, "%.9g"),
+    ("pass", "pass", 1.0, "%d"),
+    ("wheel_y_mm", "y_m", 1e3, "%.9g"),
+    ("wheel_z_mm", "z_m", 1e3, "%.9g"),
+    ("fn_N", "fn_N", 1.0, "%.9g"),
+    ("ft_N", "ft_N", 1.0, "%.9g"),
+    ("fx_N", "fx_N", 1.0, "%.9g"),
+    ("fy_N", "fy_N", 1.0, "%.9g"),
+    ("fz_N", "fz_N", 1.0, "%.9g"),
+    ("torque_Nm", "torque_Nm", 1.0, "%.9g"),
+    ("mrr_mm3_per_s", "mrr_m3_per_s", 1e9, "%.9g"),
+    ("engaged_cells", "engaged_cells", 1.0, "%d"),
+    ("contact_deflection_um", "contact_deflection_m", 1e6, "%.9g"),
+    ("fn_raw_N", "fn_raw_N", 1.0, "%.9g"),
+    ("ft_raw_N", "ft_raw_N", 1.0, "%.9g"),
+    ("fn_lowpass_N", "fn_lowpass_N", 1.0, "%.9g"),
+    ("ft_lowpass_N", "ft_lowpass_N", 1.0, "%.9g"),
+    ("machine_dy_um", "disp_y_m", 1e6, "%.9g"),
+    ("machine_dz_um", "disp_z_m", 1e6, "%.9g"),
 ]
 
 
@@ -53,16 +58,13 @@ def staged(dest: Path, write: Callable[[Path], None]) -> None:
 
 
 def write_forces_csv(path: Path, records: np.ndarray) -> None:
-    idx = [native.REC_COLS.index(src) for _, src, _ in CSV_COLUMNS]
-    scale = np.array([s for _, _, s in CSV_COLUMNS])
+    from .sim import COLUMNS
+    idx = [COLUMNS.index(src) for _, src, _, _ in CSV_COLUMNS]
+    scale = np.array([sc for _, _, sc, _ in CSV_COLUMNS])
     table = records[:, idx] * scale
-    pass_col = records[:, -1].astype(np.int64)
-    header = ",".join(["t_s", "pass"] + [n for n, _, _ in CSV_COLUMNS[1:]])
     with path.open("w") as f:
-        f.write(header + "\n")
-        out = np.column_stack([table[:, :1], pass_col, table[:, 1:]])
-        fmt = ["%.9g", "%d"] + ["%.9g"] * (len(CSV_COLUMNS) - 1)
-        np.savetxt(f, out, fmt=fmt, delimiter=",")
+        f.write(",".join(n for n, _, _, _ in CSV_COLUMNS) + "\n")
+        np.savetxt(f, table, fmt=[fm for _, _, _, fm in CSV_COLUMNS], delimiter=",")
 
 
 def write_gsf(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
@@ -92,6 +94,24 @@ def read_gsf(path: Path) -> tuple[dict[str, str], np.ndarray]:
     return meta, data
 
 
+def profile_column(result) -> int:
+    """The z-buffer column of the waviness profile: the centre of the first stroke's wheel."""
+    first = result.passes[0].stroke
+    x = first.x_mm * 1e-3 + 0.5 * result.si["wheel_width_m"]
+    return min(result.heights_m.shape[0] - 1, int(x / result.si["dx_m"]))
+
+
+def waviness_of(result):
+    """The waviness (surface.waviness) of the profile along Y at profile_column, um."""
+    from .surface import waviness
+    s = result.cfg["surface"]
+    z_um = result.heights_m[profile_column(result)] * 1e6
+    try:
+        return waviness(z_um, result.si["dy_m"] * 1e3, s["lambda_c_mm"], s["lambda_f_mm"])
+    except ValueError:
+        return None  # a workpiece shorter than the long cut-off has no waviness figure
+
+
 def summary(result) -> dict:
     cut = [p for p in result.passes if p.stroke.kind == "infeed" and p.means]
     def pooled(name: str) -> float | None:
@@ -101,6 +121,15 @@ def summary(result) -> dict:
         return float(sum(p.means[name] * wi for p, wi in zip(cut, w)) / sum(w))
     def maybe(v: float | None, scale: float = 1.0) -> float | None:
         return None if v is None else v * scale
+    w = waviness_of(result)
+    machine = None
+    if getattr(result, "structure", None) is not None:
+        st = result.structure
+        G = st.static_compliance()
+        machine = {"file": st.mf.path, "states": st.info.nstates,
+                   "method": st.method_name(),
+                   "static_stiffness_z_N_per_um": (1e-6 / G[1, 1]) if G[1, 1] > 0 else None,
+                   "static_compliance_um_per_N": (G * 1e6).tolist()}
     return {
         "fn_mean_N": pooled("fn_N"),
         "ft_mean_N": pooled("ft_N"),
@@ -110,6 +139,15 @@ def summary(result) -> dict:
         "mrr_mean_mm3_per_s": maybe(pooled("mrr_m3_per_s"), 1e9),
         "contact_deflection_mean_um": maybe(pooled("contact_deflection_m"), 1e6),
         "removed_volume_mm3": result.removed_volume_m3 * 1e9,
+        "actual_infeed_um": maybe(pooled("actual_infeed_m"), 1e6),
+        "machine_dz_mean_um": maybe(pooled("disp_z_m"), 1e6),
+        "waviness_wt_um": None if w is None else w.wt,
+        "waviness_wa_um": None if w is None else w.wa,
+        "waviness": {"profile_x_mm": (profile_column(result) + 0.5) * result.si["dx_m"] * 1e3,
+                     "lambda_c_mm": result.cfg["surface"]["lambda_c_mm"],
+                     "lambda_f_mm": result.cfg["surface"]["lambda_f_mm"],
+                     "filter": "ISO 16610-21 Gaussian; Wt peak-to-valley, Wa mean deviation"},
+        "machine": machine,
         "steady_state": "means over the steady-state windows of the infeed strokes: the "
                         "whole contact arc on the workpiece, filter settled",
         "simulated_time_s": float(sum(p.steps for p in result.passes) * result.si["dt_s"]),
@@ -125,9 +163,16 @@ def summary(result) -> dict:
             "t_start_s": p.t0_s, "steps": p.steps,
             "steady_steps": [p.window[0], p.window[1]],
             "fn_mean_N": p.means.get("fn_N"), "ft_mean_N": p.means.get("ft_N"),
+            "actual_infeed_um": maybe(p.means.get("actual_infeed_m"), 1e6),
         } for p in result.passes],
         "config": result.cfg,
     }
+
+
+def write_waviness_csv(path: Path, w) -> None:
+    with path.open("w") as f:
+        f.write("y_mm,waviness_um\n")
+        np.savetxt(f, np.column_stack([w.position, w.profile]), fmt="%.9g", delimiter=",")
 
 
 def write_json(path: Path, obj: dict) -> None:

@@ -29,23 +29,66 @@ def surface_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, tit
     plt.close(fig)
 
 
-def forces_png(path: Path, records: np.ndarray, title: str, max_points: int = 200_000) -> None:
-    """Normal and tangential force (process frame), filtered and raw, against time."""
+def forces_png(path: Path, records: np.ndarray, title: str, lowpass_hz: float,
+               max_points: int = 200_000) -> None:
+    """Normal and tangential force (process frame): raw, the eq. 11 output filter and the
+    paper's low-pass view (§4.2); the MRR below."""
+    from .sim import COLUMNS
     step = max(1, len(records) // max_points)
     r = records[::step]
-    col = native.REC_COLS.index
+    col = COLUMNS.index
     t = r[:, col("t_s")]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), dpi=110, sharex=True)
-    a1.plot(t, r[:, col("fn_raw_N")], color="0.75", lw=0.6, label="Fn raw")
-    a1.plot(t, r[:, col("fn_N")], color="C0", lw=1.0, label="Fn (output filter, eq. 11)")
-    a1.plot(t, r[:, col("ft_raw_N")], color="0.85", lw=0.6, label="Ft raw")
-    a1.plot(t, r[:, col("ft_N")], color="C1", lw=1.0, label="Ft (output filter)")
+    a1.plot(t, r[:, col("fn_raw_N")], color="0.7", lw=0.5, label="Fn raw")
+    a1.plot(t, r[:, col("ft_raw_N")], color="0.82", lw=0.5, label="Ft raw")
+    a1.plot(t, r[:, col("fn_lowpass_N")], color="C0", lw=1.1, label=f"Fn {lowpass_hz:g} Hz low-pass")
+    a1.plot(t, r[:, col("ft_lowpass_N")], color="C1", lw=1.1, label=f"Ft {lowpass_hz:g} Hz low-pass")
     a1.set_ylabel("force (N)")
-    a1.legend(loc="upper right", fontsize=8)
+    a1.legend(loc="upper right", fontsize=8, ncol=2)
     a1.set_title(title)
     a2.plot(t, r[:, col("mrr_m3_per_s")] * 1e9, color="C2", lw=1.0)
     a2.set_ylabel("MRR (mm^3/s)")
     a2.set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float,
+                       title: str) -> None:
+    """A shaded relief of the surface's deviation from its mean plane, as the eye sees
+    waviness under raking light on the real part (the paper's Fig. 6)."""
+    from matplotlib.colors import LightSource
+    nx, ny = heights_m.shape
+    z = heights_m * 1e6
+    # remove the best plane so that the relief shows waviness, not the infeed
+    X, Y = np.meshgrid(np.arange(nx) * dx_m, np.arange(ny) * dy_m, indexing="ij")
+    A = np.column_stack([np.ones(z.size), X.ravel(), Y.ravel()])
+    coef, *_ = np.linalg.lstsq(A, z.ravel(), rcond=None)
+    dev = z - (A @ coef).reshape(z.shape)
+    ls = LightSource(azdeg=315, altdeg=35)
+    lo, hi = np.percentile(dev, [2, 98])  # edges (entry, exit dig-in) must not set the scale
+    shaded = ls.shade(np.clip(dev, lo, hi).T, cmap=plt.get_cmap("copper"), vmin=lo, vmax=hi,
+                      vert_exag=2e3 * dy_m / 1e-5, blend_mode="soft", dx=dy_m * 1e6,
+                      dy=dx_m * 1e6)
+    fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
+    ax.imshow(np.transpose(shaded, (1, 0, 2)), origin="lower", aspect="auto",
+              extent=(0, ny * dy_m * 1e3, 0, nx * dx_m * 1e3))
+    ax.set_xlabel("Y, table feed (mm)")
+    ax.set_ylabel("X, traverse (mm)")
+    ax.set_title(title + f"  (deviation from plane: {dev.min():.2f} .. {dev.max():.2f} um)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def waviness_png(path: Path, w, x_mm: float, title: str) -> None:
+    fig, ax = plt.subplots(figsize=(10, 3.2), dpi=110)
+    ax.plot(w.position, w.profile, color="C3", lw=0.9)
+    ax.set_xlabel("Y, table feed (mm)")
+    ax.set_ylabel("waviness (um)")
+    ax.set_title(f"{title} at X = {x_mm:.1f} mm: Wt = {w.wt:.3f} um, Wa = {w.wa:.3f} um")
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

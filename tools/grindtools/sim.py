@@ -59,13 +59,17 @@ class PassResult:
     means: dict[str, float] = field(default_factory=dict)
 
 
+# Columns of Result.records: the library's record, then what the simulator adds.
+COLUMNS = native.REC_COLS + ["pass", "fn_lowpass_N", "ft_lowpass_N"]
+
+
 @dataclass
 class Result:
     cfg: Config
     si: dict
     tau_s: float
     eq11_ratio: float
-    records: np.ndarray                # rows of native.REC_COLS plus a pass column
+    records: np.ndarray                # rows of COLUMNS
     passes: list[PassResult]
     heights_m: np.ndarray              # [nx, ny]
     removed_volume_m3: float
@@ -92,6 +96,32 @@ def steady_window(si: dict, stroke: Stroke, steps: int, y_start: float, tau_s: f
     return (k0, k1) if k1 > k0 else (0, 0)
 
 
+def _structure(cfg: Config, si: dict):
+    """The machine file's structure for this run's dt, or None for a rigid machine."""
+    path = cfg["machine"]["file"]
+    if not path:
+        return None
+    from . import machine
+    return machine.Structure(machine.load(path), si["dt_s"])
+
+
+def _initial_surface(proc: native.Process, cfg: Config, si: dict) -> None:
+    amp = cfg["workpiece"]["initial_waviness_um"] * 1e-6
+    if amp == 0:
+        return
+    lam = cfg["workpiece"]["initial_waviness_wavelength_mm"] * 1e-3
+    m = proc.model
+    y = (np.arange(m.ny) + 0.5) * si["dy_m"]
+    profile = amp * np.sin(2 * math.pi * y / lam)
+    native.set_heights(proc, np.broadcast_to(profile, (m.nx, m.ny)))
+
+
+def _mean_height(h: np.ndarray, si: dict, stroke: Stroke, y_lo: float, y_hi: float, cols: int) -> float:
+    ix0 = int(round(stroke.x_mm * 1e-3 / si["dx_m"]))
+    iy0, iy1 = int(y_lo / si["dy_m"]), int(y_hi / si["dy_m"])
+    return float(h[ix0:ix0 + cols, iy0:iy1].mean())
+
+
 def run(cfg: Config, progress: bool | None = None) -> Result:
     si = to_si(cfg)
     tau, ratio = 0.0, float("inf")
@@ -99,6 +129,16 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
         tau, ratio = native.filter_tau_eq11(si["table_speed_m_per_s"], si["dy_m"],
                                             cfg["filter"]["keep_hz"], cfg["filter"]["min_ratio"])
     proc = native.Process(si, filter_tau_s=tau)
+    structure = _structure(cfg, si)
+    loop = native.ClosedLoop(proc, structure.handle if structure else None,
+                             structure.mf.diverge_limit_m if structure else 1e-3)
+    ub, ro = cfg["unbalance"], cfg["runout"]
+    if ub["eccentricity_um"] > 0:
+        loop.add_unbalance(ub["eccentricity_um"] * 1e-6, ub["wheel_mass_kg"],
+                           math.radians(ub["phase_deg"]))
+    if ro["amplitude_um"] > 0:
+        loop.add_runout(ro["amplitude_um"] * 1e-6, math.radians(ro["phase_deg"]))
+    _initial_surface(proc, cfg, si)
     strokes = programme(cfg)
     jobs = []
     total = 0
@@ -110,6 +150,11 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
         jobs.append((s, p, n))
         total += n
     every = cfg["output"]["record_every"]
+    # The paper's §4.2 view: a first-order low-pass at view.lowpass_hz of the raw forces,
+    # discretised exactly for a held input and run continuously over the programme.
+    from scipy.signal import lfilter
+    alpha = -math.expm1(-2 * math.pi * cfg["view"]["lowpass_hz"] * si["dt_s"])
+    zi = {"fn_raw_N": np.zeros(1), "ft_raw_N": np.zeros(1)}
     show = cfg["output"]["progress"] if progress is None else progress
     bar = None
     if show and total > 200_000:
@@ -120,29 +165,45 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     t = 0.0
     blocks = []
     results: list[PassResult] = []
-    for s, p, n in jobs:
-        proc.rebase(p.z_m)  # keep the float heights small near the cut
-        rec_pass = np.empty((n, len(native.REC_COLS)), dtype=np.float64)
-        for k in range(0, n, chunk):
-            k1 = min(n, k + chunk)
-            rec_pass[k:k1] = proc.run_pass(p, k, k1, t)
-            if bar:
-                bar.update(k1 - k)
-        y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
-        win = steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
-        pr = PassResult(s, t, n, win)
-        if win[1] > win[0]:
-            seg = rec_pass[win[0]:win[1]]
-            for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
-                         "fn_raw_N", "ft_raw_N", "contact_deflection_m"):
-                pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
-        results.append(pr)
-        keep = rec_pass[::every]
-        blocks.append(np.column_stack([keep, np.full(len(keep), s.index)]))
-        t += n * si["dt_s"]
-    if bar:
-        bar.close()
+    vdt = si["table_speed_m_per_s"] * si["dt_s"]
+    try:
+        for s, p, n in jobs:
+            proc.rebase(p.z_m)  # keep the float heights small near the cut
+            before = proc.heights()
+            rec_pass = np.empty((n, len(native.REC_COLS)), dtype=np.float64)
+            for k in range(0, n, chunk):
+                k1 = min(n, k + chunk)
+                rec_pass[k:k1] = loop.run_pass(p, k, k1, t)
+                if bar:
+                    bar.update(k1 - k)
+            y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
+            win = steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
+            pr = PassResult(s, t, n, win)
+            if win[1] > win[0]:
+                seg = rec_pass[win[0]:win[1]]
+                for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
+                             "fn_raw_N", "ft_raw_N", "contact_deflection_m", "disp_z_m"):
+                    pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
+                # Actual infeed: how far the surface under the steady part came down.
+                ya, yb = sorted((y0 + s.direction * vdt * win[0], y0 + s.direction * vdt * win[1]))
+                after = proc.heights()
+                cols = proc.model.wheel_cols
+                pr.means["actual_infeed_m"] = (_mean_height(before, si, s, ya, yb, cols)
+                                               - _mean_height(after, si, s, ya, yb, cols))
+            results.append(pr)
+            views = []
+            for name in ("fn_raw_N", "ft_raw_N"):
+                v, zi[name] = lfilter([alpha], [1.0, alpha - 1.0],
+                                      rec_pass[:, native.REC_COLS.index(name)], zi=zi[name])
+                views.append(v)
+            keep = np.column_stack([rec_pass, np.full(n, s.index), *views])[::every]
+            blocks.append(keep)
+            t += n * si["dt_s"]
+    finally:
+        if bar:
+            bar.close()
     st = proc.state
-    return Result(cfg, si, tau, ratio, np.vstack(blocks), results, proc.heights(),
-                  proc.removed_volume_m3(), list(st.warnings))
-
+    res = Result(cfg, si, tau, ratio, np.vstack(blocks), results, proc.heights(),
+                 proc.removed_volume_m3(), list(st.warnings))
+    res.structure = structure
+    return res

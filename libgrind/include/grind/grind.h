@@ -269,6 +269,7 @@ enum grind_record_col {
   GRIND_REC_FN, GRIND_REC_FT, GRIND_REC_FX, GRIND_REC_FY, GRIND_REC_FZ,
   GRIND_REC_TORQUE, GRIND_REC_MRR, GRIND_REC_CELLS, GRIND_REC_DEFLECTION,
   GRIND_REC_FN_RAW, GRIND_REC_FT_RAW,
+  GRIND_REC_DISP_Y, GRIND_REC_DISP_Z, /* structural displacement (grind_loop); 0 if rigid */
   GRIND_REC_NCOLS
 };
 
@@ -283,6 +284,8 @@ GRIND_API int64_t grind_pass_run(const grind_model* m, grind_state* s,
 GRIND_API size_t grind_sizeof_config(void);
 GRIND_API size_t grind_sizeof_model(void);
 GRIND_API size_t grind_sizeof_state(void);
+/* GRIND_REC_NCOLS, for bindings that size record buffers. */
+GRIND_API size_t grind_record_ncols(void);
 
 #ifdef __cplusplus
 }
