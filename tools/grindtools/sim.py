@@ -57,6 +57,7 @@ class PassResult:
     steps: int
     window: tuple[int, int]            # steady-state step range [k0, k1) within the pass
     means: dict[str, float] = field(default_factory=dict)
+    profile_m: np.ndarray | None = None  # heights along Y under the wheel's centre, after
 
 
 # Columns of Result.records: the library's record, then what the simulator adds.
@@ -179,6 +180,9 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
             y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
             win = steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
             pr = PassResult(s, t, n, win)
+            after = proc.heights()
+            centre = int((s.x_mm * 1e-3 + 0.5 * si["wheel_width_m"]) / si["dx_m"])
+            pr.profile_m = after[min(centre, proc.model.nx - 1)].copy()
             if win[1] > win[0]:
                 seg = rec_pass[win[0]:win[1]]
                 for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
@@ -186,7 +190,6 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
                     pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
                 # Actual infeed: how far the surface under the steady part came down.
                 ya, yb = sorted((y0 + s.direction * vdt * win[0], y0 + s.direction * vdt * win[1]))
-                after = proc.heights()
                 cols = proc.model.wheel_cols
                 pr.means["actual_infeed_m"] = (_mean_height(before, si, s, ya, yb, cols)
                                                - _mean_height(after, si, s, ya, yb, cols))
