@@ -7,8 +7,10 @@
  *   - the paper-like two-mode machine (a wheel mode and a workpiece mode with cross terms,
  *     a residual compliance) through the exact zero-order hold;
  *   - a large sparse FE-like chain (>= 2000 states by default) through SUNDIALS CVODE with
- *     the KLU sparse solver, at the default tolerances and at a looser rtol;
- *   - a mid-size chain both ways, to show where the AUTO threshold sits.
+ *     the KLU sparse solver, at the default tolerances and at a looser rtol, and through
+ *     the fixed-step ARKODE (one ESDIRK step per process step, KLU factored once: the
+ *     real-time method, AUTO's choice above the ZOH threshold);
+ *   - a mid-size chain all three ways, to show where the AUTO threshold sits.
  * The force is Fz = 300 N plus harmonics at 40 and 180 Hz, Fy = Fz / 1.857 (the paper's
  * mu), a new held value every step.  Only grind_dyn_advance (and the output calls a
  * closed loop makes) is timed; making the model is timed separately.
@@ -95,8 +97,8 @@ static void print_row(const row* r) {
   const double sim = (double)r->steps * DT;
   char rt[16] = "-";
   if (r->rtol > 0) snprintf(rt, sizeof rt, "%.0e", r->rtol);
-  printf("| %-24s | %6d | %-8s | %5s | %8.3f | %8.3f | %10.4g | %9.3g | %8.2f | %7.1f | %6.2f | "
-         "%7.3f | %lld |\n",
+  printf("| %-24s | %6d | %-12s | %5s | %8.3f | %8.3f | %10.4g | %9.3g | %8.2f | %7.1f | %6.3g | "
+         "%9.5f | %lld |\n",
          r->model, r->states, r->method, rt, r->make_s, sim, r->wall_s / sim, sim / r->wall_s,
          1e6 * r->wall_s / (double)r->steps, r->cv_steps_per_step, r->setups_per_step,
          r->y_end_um, (long long)r->failures);
@@ -126,8 +128,9 @@ static grind_dyn_spec* chain_spec(int nodes) {
 static void usage(void) {
   printf("usage: grind-bench-dynamics [--small-s S] [--large-s S] [--nodes N] [--large-zoh]\n"
          "  --small-s S  simulated seconds for the two-mode model (default 20; the 200-state\n"
-         "               chain runs S/10 through ZOH and S/100 through CVODE)\n"
-         "  --large-s S  simulated seconds for the large sparse model (default 0.1)\n"
+         "               chain runs S/10 through ZOH and arkode-fixed, S/100 through CVODE)\n"
+         "  --large-s S  simulated seconds for the large sparse model (default 0.1; CVODE and\n"
+         "               arkode-fixed run S, arkode-fixed once more 10 S)\n"
          "  --nodes N    chain nodes of the large model, 4 states each (default 512)\n"
          "  --large-zoh  also step the large model through the dense ZOH (its make computes\n"
          "               a matrix exponential of n + 2: about 25 s at 2050)\n"
@@ -167,11 +170,11 @@ int main(int argc, char** argv) {
   two.D[3] = 4e-9;
 
   printf("grind-bench-dynamics: dt = %.3g s, %s\n\n", DT, GRIND_BENCH_BUILD);
-  printf("| %-24s | %6s | %-8s | %5s | %8s | %8s | %10s | %9s | %8s | %7s | %6s | %7s | %s |\n",
+  printf("| %-24s | %6s | %-12s | %5s | %8s | %8s | %10s | %9s | %8s | %7s | %6s | %9s | %s |\n",
          "model", "states", "method", "rtol", "make s", "sim s", "wall/sim", "sim/wall",
          "us/step", "cv/step", "lu/stp", "dz um", "fail");
-  printf("|--------------------------|--------|----------|-------|----------|----------|"
-         "------------|-----------|----------|---------|--------|---------|------|\n");
+  printf("|--------------------------|--------|--------------|-------|----------|----------|"
+         "------------|-----------|----------|---------|--------|-----------|------|\n");
   row r;
   int bad = 0;
   bad |= run("two modes (paper-like)", &two, GRIND_DYN_ZOH, small_s, &r);
@@ -181,6 +184,8 @@ int main(int argc, char** argv) {
   bad |= run("chain 50 nodes", mid, GRIND_DYN_ZOH, small_s / 10, &r);
   if (!bad) print_row(&r);
   bad |= run("chain 50 nodes", mid, GRIND_DYN_SUNDIALS, small_s / 100, &r);
+  if (!bad) print_row(&r);
+  bad |= run("chain 50 nodes", mid, GRIND_DYN_SUNDIALS_FIXED, small_s / 10, &r);
   if (!bad) print_row(&r);
   grind_dyn_spec_free(mid);
 
@@ -192,6 +197,12 @@ int main(int argc, char** argv) {
   big->cvode_rtol = 1e-6;
   bad |= run(name, big, GRIND_DYN_SUNDIALS, large_s, &r);
   if (!bad) print_row(&r);
+  /* the fixed-step method over the same simulated time (its dz is comparable with the
+   * CVODE rows), then over ten times as long for a steadier real-time figure */
+  bad |= run(name, big, GRIND_DYN_SUNDIALS_FIXED, large_s, &r);
+  if (!bad) print_row(&r);
+  bad |= run(name, big, GRIND_DYN_SUNDIALS_FIXED, 10 * large_s, &r);
+  if (!bad) print_row(&r);
   if (large_zoh) {
     bad |= run(name, big, GRIND_DYN_ZOH, large_s, &r);
     if (!bad) print_row(&r);
@@ -199,8 +210,9 @@ int main(int argc, char** argv) {
   grind_dyn_spec_free(big);
 
   printf("\nwall/sim: wall seconds per simulated second (1 = real time); us/step: per\n"
-         "grind_dyn_advance; cv/step, lu/stp: CVODE internal steps and KLU refactorisations\n"
-         "per process step (CVODE restarts every step: the held force jumps); dz um: the\n"
-         "relative Z displacement at the end (a sanity figure: equal runs agree).\n");
+         "grind_dyn_advance; cv/step, lu/stp: integrator internal steps and KLU\n"
+         "factorisations per process step (CVODE restarts every step: the held force jumps;\n"
+         "arkode-fixed takes one step and factors once); dz um: the relative Z displacement\n"
+         "at the end (a sanity figure: runs of equal length agree, to the method's error).\n");
   return bad;
 }

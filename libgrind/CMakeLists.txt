@@ -27,9 +27,10 @@ find_library(MATH_LIBRARY m REQUIRED)
 # ---------------------------------------------------------------------------------------
 # Machine dynamics (dynamics.c, dynamics_sundials.c, linalg_eigen.cpp): dependencies.
 # Eigen (headers only) for the one C++17 file, the extern "C" shim linalg_eigen.cpp;
-# SUNDIALS 6 CVODE with a sparse matrix and the KLU solver, and KLU itself (static
-# compliance, frequency response).  Found as plain library paths, never imported targets,
-# so that the installed grindTargets.cmake names only files a downstream project has.
+# SUNDIALS 6 CVODE and ARKODE (ARKStep, the fixed-step method) with a sparse matrix and
+# the KLU solver, and KLU itself (static compliance, frequency response).  Found as plain
+# library paths, never imported targets, so that the installed grindTargets.cmake names
+# only files a downstream project has.
 enable_language(CXX)
 find_path(GRIND_EIGEN3_INCLUDE_DIR NAMES Eigen/Core unsupported/Eigen/MatrixFunctions
           PATH_SUFFIXES eigen3 REQUIRED)
@@ -41,11 +42,12 @@ if(SUNDIALS_FOUND)
   endif()
   get_filename_component(GRIND_SUNDIALS_HINT "${SUNDIALS_DIR}/../.." ABSOLUTE)
 endif()
-find_path(GRIND_SUNDIALS_INCLUDE_DIR NAMES cvode/cvode.h sunlinsol/sunlinsol_klu.h
+find_path(GRIND_SUNDIALS_INCLUDE_DIR NAMES cvode/cvode.h arkode/arkode_arkstep.h
+                                           sunlinsol/sunlinsol_klu.h
           HINTS ${GRIND_SUNDIALS_HINT}/../include ${GRIND_SUNDIALS_HINT}/../../include
           REQUIRED)
 set(GRIND_DYN_LIBRARIES)
-foreach(lib sundials_cvode sundials_nvecserial sundials_sunmatrixsparse
+foreach(lib sundials_cvode sundials_arkode sundials_nvecserial sundials_sunmatrixsparse
             sundials_sunlinsolklu klu)
   find_library(GRIND_LIB_${lib} NAMES ${lib} HINTS ${GRIND_SUNDIALS_HINT} REQUIRED)
   list(APPEND GRIND_DYN_LIBRARIES ${GRIND_LIB_${lib}})
@@ -57,7 +59,7 @@ elseif(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   set(GRIND_CXX_RUNTIME c++)
 endif()
 # For grind.pc's Libs.private (static linking through pkg-config).
-set(GRIND_PC_LIBS_PRIVATE "-lsundials_cvode -lsundials_nvecserial -lsundials_sunmatrixsparse -lsundials_sunlinsolklu -lklu -l${GRIND_CXX_RUNTIME} -lm")
+set(GRIND_PC_LIBS_PRIVATE "-lsundials_cvode -lsundials_arkode -lsundials_nvecserial -lsundials_sunmatrixsparse -lsundials_sunlinsolklu -lklu -l${GRIND_CXX_RUNTIME} -lm")
 # ---------------------------------------------------------------------------------------
 
 foreach(kind shared static)

@@ -9,11 +9,15 @@
  * wrong, and turns all of them into one canonical CSR realisation (dynamics_internal.h).
  * Small models are then discretised exactly for the process step with the force held
  * over it (zero-order hold, through the matrix exponential of linalg_eigen.cpp); large
- * ones go to CVODE (dynamics_sundials.c).  Static compliance and frequency response come
- * from sparse LU solves with KLU, so they work for thousands of states.
+ * ones go to SUNDIALS (dynamics_sundials.c): by default to ARKODE with a fixed step dt
+ * and one KLU factorisation (the real-time method), on request to CVODE (adaptive,
+ * accurate, slow).  Static compliance and frequency response come from sparse LU solves
+ * with KLU, so they work for thousands of states.
  *
  * All allocation happens in grind_dyn_make (and in the offline helpers); the ZOH step is
- * one dense matrix-vector product into preallocated scratch.
+ * one dense matrix-vector product into preallocated scratch.  State changes made from
+ * outside the step (reset, set_state, copy, a refused step) raise d->resync, so that the
+ * fixed-step ARKODE, which keeps its own copy of the state, restarts from the new one.
  */
 #include "dynamics_internal.h"
 #include "linalg.h"
@@ -54,6 +58,7 @@ const char* grind_dyn_method_name(int method) {
     case GRIND_DYN_AUTO: return "auto";
     case GRIND_DYN_ZOH: return "zoh";
     case GRIND_DYN_SUNDIALS: return "sundials";
+    case GRIND_DYN_SUNDIALS_FIXED: return "arkode-fixed";
     default: return "unknown";
   }
 }
@@ -741,10 +746,11 @@ int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dy
   *out = NULL;
   if (!(isfinite(dt_s) && dt_s > 0))
     return fail(err, errsz, GRIND_EINVAL, "dt_s = %g: must be a positive finite number", dt_s);
-  if (method != GRIND_DYN_AUTO && method != GRIND_DYN_ZOH && method != GRIND_DYN_SUNDIALS)
+  if (method != GRIND_DYN_AUTO && method != GRIND_DYN_ZOH && method != GRIND_DYN_SUNDIALS &&
+      method != GRIND_DYN_SUNDIALS_FIXED)
     return fail(err, errsz, GRIND_EINVAL,
-                "method = %d: must be GRIND_DYN_AUTO (0), GRIND_DYN_ZOH (1) or "
-                "GRIND_DYN_SUNDIALS (2)", method);
+                "method = %d: must be GRIND_DYN_AUTO (0), GRIND_DYN_ZOH (1), "
+                "GRIND_DYN_SUNDIALS (2) or GRIND_DYN_SUNDIALS_FIXED (3)", method);
   grind_dyn* d = calloc(1, sizeof *d);
   if (!d) return fail(err, errsz, GRIND_ENOMEM, "out of memory");
   d->dt = dt_s;
@@ -756,14 +762,18 @@ int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dy
 
   /* ZOH's dense step costs n^2 but is exact and, measured on the FE-like chain at the
    * process step, 50-300 times faster per step than CVODE up to 2048 states; its make
-   * (the n^3 matrix exponential) is what bounds it: about 2 s at 1000 states. */
+   * (the n^3 matrix exponential) is what bounds it: about 2 s at 1000 states.  Above
+   * that AUTO takes the fixed-step ARKODE, the one whose cost per step is fixed and
+   * linear in the sparse factor (the real-time choice); CVODE stays available on request
+   * as the accurate, adaptive, slow one. */
   const int zmax = spec->auto_zoh_max_states > 0 ? spec->auto_zoh_max_states : 1000;
-  int m = method == GRIND_DYN_AUTO ? (n <= zmax ? GRIND_DYN_ZOH : GRIND_DYN_SUNDIALS) : method;
+  int m = method == GRIND_DYN_AUTO ? (n <= zmax ? GRIND_DYN_ZOH : GRIND_DYN_SUNDIALS_FIXED)
+                                   : method;
   if (n == 0) m = GRIND_DYN_ZOH;   /* a pure feedthrough has nothing to integrate */
   if (m == GRIND_DYN_ZOH && n > GRIND_DYN_ZOH_MAX) {
     rc = fail(err, errsz, GRIND_EINVAL,
               "method zoh: %d states: dense Phi is limited to %d states; use "
-              "GRIND_DYN_SUNDIALS", n, GRIND_DYN_ZOH_MAX);
+              "GRIND_DYN_SUNDIALS_FIXED or GRIND_DYN_SUNDIALS", n, GRIND_DYN_ZOH_MAX);
     goto fail;
   }
   d->x = calloc(n > 0 ? (size_t)n : 1, sizeof *d->x);
@@ -785,6 +795,10 @@ int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dy
         goto fail;
       }
     }
+  } else if (m == GRIND_DYN_SUNDIALS_FIXED) {
+    /* no error control: rtol and atol stay 0 in the info; ARKODE's norm weights only */
+    const double atol = 1e-8 * (xref > 0 && isfinite(xref) ? xref : 1e-9);
+    if ((rc = grind_dyn_arkode_make(d, atol, err, errsz))) goto fail;
   } else {
     d->rtol = spec->cvode_rtol > 0 ? spec->cvode_rtol : 1e-8;
     /* Default atol: rtol x the static state response to a 1 N force; a floor keeps it
@@ -808,6 +822,7 @@ void grind_dyn_reset(grind_dyn* d) {
   if (d->ss.n > 0) memset(d->x, 0, (size_t)d->ss.n * sizeof *d->x);
   memset(&d->stats, 0, sizeof d->stats);
   d->last_error[0] = 0;
+  d->resync = 1;
 }
 
 /* ------------------------------------------------------------------------------------ */
@@ -859,6 +874,7 @@ int grind_dyn_set_state(grind_dyn* d, const double* x) {
   for (int i = 0; i < d->ss.n; i++)
     if (!isfinite(x[i])) return GRIND_EINVAL;
   if (d->ss.n > 0) memcpy(d->x, x, (size_t)d->ss.n * sizeof *x);
+  d->resync = 1;
   return GRIND_OK;
 }
 
@@ -867,6 +883,7 @@ int grind_dyn_copy(grind_dyn* dst, const grind_dyn* src) {
       dst->dt != src->dt)
     return GRIND_EINVAL;
   grind_dyn_get_state(src, dst->x);
+  dst->resync = 1;
   dst->stats = src->stats;
   memcpy(dst->last_error, src->last_error, sizeof dst->last_error);
   return GRIND_OK;
@@ -929,14 +946,18 @@ int grind_dyn_advance(grind_dyn* d, const double u[2]) {
     d->xnew = t;
   } else {
     memcpy(d->xnew, d->x, (size_t)n * sizeof *d->x);   /* checkpoint x_k */
-    if (grind_dyn_cvode_advance(d)) {
+    const int rc = d->method == GRIND_DYN_SUNDIALS_FIXED ? grind_dyn_arkode_advance(d)
+                                                         : grind_dyn_cvode_advance(d);
+    if (rc) {
       memcpy(d->x, d->xnew, (size_t)n * sizeof *d->x);
+      d->resync = 1;
       d->stats.failures++;
       d->stats.solver_failures++;
       return GRIND_ENUMERIC;   /* last_error filled by the integrator */
     }
     if (!all_finite(d->x, n)) {
       memcpy(d->x, d->xnew, (size_t)n * sizeof *d->x);
+      d->resync = 1;   /* the fixed-step integrator holds the non-finite state */
       return refuse(d, &d->stats.nonfinite, "the new state is not finite; state kept");
     }
   }

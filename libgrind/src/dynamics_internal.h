@@ -5,8 +5,9 @@
  * into one canonical realisation, grind_dyn_ss: A in CSR with every diagonal entry
  * present (explicit zeros if need be, so that CVODE can form I - gamma A in place without
  * growing the matrix), B and C dense, D.  Everything downstream (static compliance,
- * frequency response, ZOH, CVODE) works on that one form.  dynamics_sundials.c holds the
- * CVODE/KLU integrator so that SUNDIALS's headers stay out of the rest of the library.
+ * frequency response, ZOH, CVODE, ARKODE) works on that one form.  dynamics_sundials.c
+ * holds the two SUNDIALS integrators (CVODE and fixed-step ARKODE, both with KLU) so that
+ * SUNDIALS's headers stay out of the rest of the library.
  */
 #ifndef GRIND_DYNAMICS_INTERNAL_H
 #define GRIND_DYNAMICS_INTERNAL_H
@@ -30,7 +31,7 @@ typedef struct grind_dyn_ss {
   double D[4];
 } grind_dyn_ss;
 
-struct grind_dyn_cvode;   /* dynamics_sundials.c */
+struct grind_dyn_cvode;   /* dynamics_sundials.c: CVODE's or ARKStep's memory */
 
 struct grind_dyn {
   /* Model: fixed after make. */
@@ -44,12 +45,15 @@ struct grind_dyn {
   double* Gamma;           /* ZOH: [n * 2] row-major */
 
   /* State. */
-  double* x;               /* [n]: the state (CVODE's N_Vector wraps this array) */
-  double* xnew;            /* [n]: ZOH scratch / CVODE checkpoint of x_k */
+  double* x;               /* [n]: the state (the SUNDIALS N_Vector wraps this array) */
+  double* xnew;            /* [n]: ZOH scratch / SUNDIALS checkpoint of x_k */
   double u[2];             /* the force held over the current step */
   grind_dyn_stats stats;
   char last_error[192];
   struct grind_dyn_cvode* cv;
+  int resync;              /* x changed outside the integrator (reset, set_state, copy,
+                            * a refused step): ARKStep, which keeps its own copy of the
+                            * state, must restart from x before its next step */
 };
 
 /* dynamics_sundials.c.  make: sets up CVODE for d (d->ss, d->dt, d->rtol, d->atol and
@@ -59,5 +63,12 @@ struct grind_dyn {
 int grind_dyn_cvode_make(struct grind_dyn* d, char* err, size_t errsz);
 int grind_dyn_cvode_advance(struct grind_dyn* d);
 void grind_dyn_cvode_free(struct grind_dyn* d);
+
+/* The same for ARKODE's ARKStep with the fixed step d->dt (GRIND_DYN_SUNDIALS_FIXED):
+ * make sets it up (atol only weights ARKODE's norms; there is no error control), advance
+ * takes exactly one step of dt in place, restarting ARKStep first if d->resync is set;
+ * grind_dyn_cvode_free frees either integrator. */
+int grind_dyn_arkode_make(struct grind_dyn* d, double atol, char* err, size_t errsz);
+int grind_dyn_arkode_advance(struct grind_dyn* d);
 
 #endif

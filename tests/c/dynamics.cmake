@@ -8,7 +8,8 @@ add_executable(test_dynamics ${CMAKE_CURRENT_LIST_DIR}/test_dynamics.c)
 target_link_libraries(test_dynamics PRIVATE grind::grind)
 target_compile_options(test_dynamics PRIVATE -Werror)
 target_compile_definitions(test_dynamics PRIVATE _DEFAULT_SOURCE) # M_PI under -std=c11
-foreach(case free step harmonic frf cvode_vs_zoh static validate nonfinite api)
+foreach(case free step harmonic frf cvode_vs_zoh fixed_vs_zoh fixed_static static validate
+             nonfinite api)
   add_test(NAME dyn_${case} COMMAND test_dynamics ${case})
 endforeach()
 

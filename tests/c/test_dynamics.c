@@ -4,11 +4,12 @@
  * Every expected value is analytic: the damped single-degree-of-freedom oscillator's free
  * and step responses, its receptance |H(jw)| = 1/sqrt((k - m w^2)^2 + (c w)^2) and phase,
  * the modal sum H(jw) = sum_r R_r / (w_r^2 - w^2 + 2 j zeta_r w_r w) + D, the static
- * compliance sum_r R_r / w_r^2 + D, and the series springs of the chain.  The one
- * comparison that is not analytic is CVODE/KLU against the exact zero-order hold on the
- * same model.  One executable, one ctest per case (argv[1]); checks keep going and the
- * run fails at the end if any failed.  The harness is local (tests/c/check.h is another
- * module's).
+ * compliance sum_r R_r / w_r^2 + D, and the series springs of the chain.  The
+ * comparisons that are not analytic are CVODE/KLU and the fixed-step ARKODE against the
+ * exact zero-order hold on the same model (for ARKODE with a tolerance derived from the
+ * method's order and error constant, and its order measured).  One executable, one ctest
+ * per case (argv[1]); checks keep going and the run fails at the end if any failed.  The
+ * harness is local (tests/c/check.h is another module's).
  */
 #include <math.h>
 #include <stdio.h>
@@ -425,6 +426,173 @@ static void cvode_vs_zoh(void) {
   CHECK(dflt <= 3e-6, "CVODE against ZOH at the default tolerances: %.3g > 3e-6", dflt);
 }
 
+/* ---- the fixed-step ARKODE (GRIND_DYN_SUNDIALS_FIXED) -------------------------------- */
+
+/* The method is ESDIRK3(2)5L[2]SA: order p = 3.  On a mode x' = lambda x its one-step
+ * propagator R(z), z = lambda h, differs from the exact exp(z) by about C z^4 with
+ * C = 5.4e-4 (computed from the Butcher table: 5.45e-4 at |z| = 0.05, 7e-4 at 0.4).  The
+ * error made in one step persists for the mode's memory, 1 / (1 - |exp(z)|) = 1 / (zeta w h)
+ * steps, so the global error of a mode at w = 2 pi f with damping ratio zeta is about
+ *   e = C (w h)^3 / zeta   of its amplitude,
+ * and twice that bounds the held force's own share of the local error (same order).  The
+ * tests below assert against that bound (and against 1e-3 of the peak), and measure the
+ * order itself by halving h. */
+#define FIXED_C4 5.5e-4
+static double fixed_bound(double f_hz, double zeta, double dt) {
+  const double wh = TWO_PI * f_hz * dt;
+  return 2 * FIXED_C4 * wh * wh * wh / zeta;
+}
+
+/* The same model through ZOH and the fixed-step ARKODE at dt over sim_s, with the
+ * cvode_vs_zoh force (harmonics and a jump half-way); returns max |y difference| / peak. */
+static double fixed_vs_zoh_run(const grind_dyn_spec* s, double dt, double sim_s,
+                               const char* what) {
+  const int steps = (int)llround(sim_s / dt);
+  grind_dyn* z = make_or_die(s, dt, GRIND_DYN_ZOH);
+  grind_dyn* a = make_or_die(s, dt, GRIND_DYN_SUNDIALS_FIXED);
+  grind_dyn_info info;
+  grind_dyn_get_info(a, &info);
+  CHECK(info.method == GRIND_DYN_SUNDIALS_FIXED && info.rtol == 0 && info.atol == 0,
+        "info: method %d, rtol %g, atol %g", info.method, info.rtol, info.atol);
+  double peak = 0, worst = 0;
+  for (int k = 0; k < steps; k++) {
+    const double t = k * dt;
+    const double u[2] = {120 + 30 * sin(TWO_PI * 40 * t) + (k >= steps / 2 ? 80 : 0),
+                         300 + 60 * sin(TWO_PI * 95 * t)};
+    double yz[2], ya[2];
+    grind_dyn_output(z, u, yz);
+    grind_dyn_output(a, u, ya);
+    for (int o = 0; o < 2; o++) {
+      peak = fmax(peak, fabs(yz[o]));
+      worst = fmax(worst, fabs(yz[o] - ya[o]));
+    }
+    CHECK(grind_dyn_advance(z, u) == 0, "zoh advance %d", k);
+    if (grind_dyn_advance(a, u)) {
+      CHECK(0, "arkode-fixed advance %d: %s", k, grind_dyn_last_error(a));
+      break;
+    }
+  }
+  grind_dyn_stats st;
+  grind_dyn_get_stats(a, &st);
+  printf("%s, dt %.3g s, %d steps: arkode-fixed vs ZOH max difference %.3g of the peak %.4g "
+         "m; %.2f solver steps, %.2f rhs per step, %lld Jacobian copies, %lld KLU "
+         "factorisations\n", what, dt, steps, worst / peak, peak,
+         (double)st.solver_steps / st.steps, (double)st.rhs_evals / st.steps,
+         (long long)st.jac_evals, (long long)st.lin_setups);
+  /* one fixed step per advance, the Jacobian copied and KLU factored once for the run */
+  CHECK(st.failures == 0 && st.steps == steps, "failures %lld, steps %lld",
+        (long long)st.failures, (long long)st.steps);
+  CHECK(st.solver_steps == steps, "%lld ARKStep steps for %d advances",
+        (long long)st.solver_steps, steps);
+  CHECK(st.lin_setups == 1 && st.jac_evals == 1, "%lld KLU factorisations, %lld Jacobian "
+        "copies: must be 1 each", (long long)st.lin_setups, (long long)st.jac_evals);
+  grind_dyn_free(z);
+  grind_dyn_free(a);
+  return worst / peak;
+}
+
+/* One Z mode: 10 kg, zeta 0.03, at the frequency where 2 pi f dt = wh. */
+static grind_dyn_mode fixed_mode(double wh, double dt) {
+  grind_dyn_mode md = sdof_mode();
+  md.f_hz = wh / (TWO_PI * dt);
+  return md;
+}
+
+static void fixed_vs_zoh(void) {
+  const double dt = 1.2e-4;
+
+  /* one mode at 2 pi f dt = 0.05 (66.3 Hz at the process step) */
+  grind_dyn_spec s;
+  grind_dyn_mode md = fixed_mode(0.05, dt);
+  grind_dyn_spec_init(&s);
+  s.nmodes = 1;
+  s.modes = &md;
+  const double b1 = fixed_bound(md.f_hz, md.zeta, dt);
+  const double e1 = fixed_vs_zoh_run(&s, dt, 0.5, "one mode 66.3 Hz, 2 pi f dt = 0.05");
+  printf("  bound 2 C (w h)^3 / zeta = %.3g\n", b1);
+  CHECK(e1 <= b1 && e1 <= 1e-3, "one mode: %.3g > bound %.3g (or 1e-3)", e1, b1);
+  /* the order: the same mode at twice the step (2 pi f dt = 0.1) */
+  const double e2 = fixed_vs_zoh_run(&s, 2 * dt, 0.5, "one mode 66.3 Hz, 2 pi f dt = 0.1");
+  printf("  error ratio for h x 2: %.2f (order 3: 8), observed order %.2f\n", e2 / e1,
+         log2(e2 / e1));
+  CHECK(log2(e2 / e1) > 2.6 && log2(e2 / e1) < 3.4, "observed order %.2f: must be near 3",
+        log2(e2 / e1));
+
+  /* the 40-state chain of cvode_vs_zoh: its output is dominated by two modes, 225 Hz
+   * (zeta 0.009) and 301 Hz (zeta 0.011), the next at 668 Hz and 896 Hz carry about 1/20
+   * of the amplitude and the rest (to about 2.5 kHz) less.  At dt = 25 us the dominant
+   * modes have 2 pi f dt <= 0.05; at the process step 1.2e-4 s, 0.23. */
+  grind_dyn_spec* cs = NULL;
+  grind_dyn_chain c = test_chain(10);
+  CHECK(grind_dyn_chain_spec(&c, &cs, err, sizeof err) == 0, "chain: %s", err);
+  const double bc = fixed_bound(301, 0.0108, 25e-6);
+  const double ec = fixed_vs_zoh_run(cs, 25e-6, 0.36, "chain 40 states, 2 pi f dt <= 0.05");
+  printf("  bound for the 301 Hz mode: %.3g\n", bc);
+  CHECK(ec <= bc && ec <= 1e-3, "chain at 25 us: %.3g > bound %.3g (or 1e-3)", ec, bc);
+  const double bp = fixed_bound(301, 0.0108, dt);
+  const double ep = fixed_vs_zoh_run(cs, dt, 0.36, "chain 40 states, the process step");
+  printf("  bound for the 301 Hz mode: %.3g; error ratio against 25 us %.1f (order 3: "
+         "(1.2e-4 / 25e-6)^3 = %.0f)\n", bp, ep / ec, pow(dt / 25e-6, 3));
+  CHECK(ep <= bp && ep <= 1e-3, "chain at the process step: %.3g > bound %.3g (or 1e-3)", ep,
+        bp);
+  grind_dyn_spec_free(cs);
+}
+
+/* Steady state: under a constant force every Runge-Kutta method has the equilibrium
+ * x* = -A^-1 B u as a fixed point (all stages equal x*, f = 0), and an L-stable one
+ * converges to it for every decaying mode, so y must reach G u = (D - C A^-1 B) u to
+ * rounding.  And a mode far above 1/dt is damped out within a few steps (|R(z)| -> 0 as
+ * z -> -inf): it leaves only its static deflection. */
+static void fixed_settles(const grind_dyn_spec* s, double dt, int steps, const char* what) {
+  double G[4];
+  CHECK(grind_dyn_static_compliance(s, G, err, sizeof err) == 0, "%s", err);
+  grind_dyn* d = make_or_die(s, dt, GRIND_DYN_SUNDIALS_FIXED);
+  const double u[2] = {50, 200};
+  for (int k = 0; k < steps; k++) CHECK(grind_dyn_advance(d, u) == 0, "advance %d", k);
+  double y[2];
+  grind_dyn_output(d, u, y);
+  const double want[2] = {G[0] * u[0] + G[1] * u[1], G[2] * u[0] + G[3] * u[1]};
+  const double scale = fmax(fabs(want[0]), fabs(want[1]));
+  printf("%s: after %d steps of %.3g s, y = (%.12g, %.12g) m, G u = (%.12g, %.12g) m, "
+         "relative error %.2g\n", what, steps, dt, y[0], y[1], want[0], want[1],
+         fmax(fabs(y[0] - want[0]), fabs(y[1] - want[1])) / scale);
+  CHECK_REL(y[0], want[0], scale, 1e-9, "settled dy");
+  CHECK_REL(y[1], want[1], scale, 1e-9, "settled dz");
+  grind_dyn_free(d);
+}
+
+static void fixed_static(void) {
+  const double dt = 1.2e-4;
+  grind_dyn_spec s;
+  /* one mode, 66 Hz, zeta 0.03: decays at zeta w = 12.5 /s, 1e-10 after 1.9 s */
+  grind_dyn_mode md = fixed_mode(0.05, dt);
+  grind_dyn_spec_init(&s);
+  s.nmodes = 1;
+  s.modes = &md;
+  fixed_settles(&s, dt, 20000, "one mode 66 Hz");
+  /* the two modes with cross terms and a residual compliance */
+  two_mode_spec(&s);
+  fixed_settles(&s, dt, 20000, "two modes, cross terms, residual");
+  /* the 40-state chain: slowest decay 12.6 /s (the 225 Hz mode) */
+  grind_dyn_spec* cs = NULL;
+  grind_dyn_chain c = test_chain(10);
+  CHECK(grind_dyn_chain_spec(&c, &cs, err, sizeof err) == 0, "chain: %s", err);
+  fixed_settles(cs, dt, 20000, "chain 40 states");
+  grind_dyn_spec_free(cs);
+
+  /* a stiff mode: 50 kHz at dt = 1.2e-4 (w h = 38), zeta 0.05.  The exact response
+   * decays by exp(-zeta w h) = 0.15 per step; the L-stable step by |R(z)| = 0.25 at
+   * z = 38 (-0.05 + 0.999 i) (|R| ~ 9.4 / |z| for large |z|, from the Butcher table), so
+   * from rest it is static to 1e-9 after 15 steps: 20 are taken. */
+  grind_dyn_mode stiff = sdof_mode();
+  stiff.f_hz = 5e4;
+  stiff.zeta = 0.05;
+  grind_dyn_spec_init(&s);
+  s.nmodes = 1;
+  s.modes = &stiff;
+  fixed_settles(&s, dt, 20, "stiff mode 50 kHz (w dt = 38)");
+}
+
 static void static_compliance(void) {
   /* the paper's machine: 30 N/um in Z */
   grind_dyn_spec s;
@@ -637,7 +805,8 @@ static void nonfinite(int method) {
 }
 
 static void api(void) {
-  /* AUTO: small models take ZOH, large ones SUNDIALS; the threshold is an option */
+  /* AUTO: small models take ZOH, large ones the fixed-step ARKODE; the threshold is an
+   * option; CVODE is there on request */
   grind_dyn_spec* s = NULL;
   grind_dyn_chain c = test_chain(60);   /* 240 states */
   CHECK(grind_dyn_chain_spec(&c, &s, err, sizeof err) == 0, "%s", err);
@@ -651,14 +820,62 @@ static void api(void) {
   s->auto_zoh_max_states = 100;
   d = make_or_die(s, 1.2e-4, GRIND_DYN_AUTO);
   grind_dyn_get_info(d, &info);
-  CHECK(info.method == GRIND_DYN_SUNDIALS, "auto with a 100 threshold chose %s",
+  CHECK(info.method == GRIND_DYN_SUNDIALS_FIXED, "auto with a 100 threshold chose %s",
+        grind_dyn_method_name(info.method));
+  CHECK(!strcmp(grind_dyn_method_name(info.method), "arkode-fixed"), "name %s",
+        grind_dyn_method_name(info.method));
+  CHECK(info.rtol == 0 && info.atol == 0, "no error control: tolerances %g %g", info.rtol,
+        info.atol);
+  CHECK(info.max_real_eig < 0, "max real eig %g", info.max_real_eig);
+  printf("auto, 240 states, threshold 100: %s, max Re(eig) %.4g\n",
+         grind_dyn_method_name(info.method), info.max_real_eig);
+  grind_dyn_free(d);
+  d = make_or_die(s, 1.2e-4, GRIND_DYN_SUNDIALS);
+  grind_dyn_get_info(d, &info);
+  CHECK(info.method == GRIND_DYN_SUNDIALS, "asked for CVODE, got %s",
         grind_dyn_method_name(info.method));
   CHECK(info.rtol == 1e-8 && info.atol > 0 && info.atol < 1e-14, "tolerances %g %g", info.rtol,
         info.atol);
-  CHECK(info.max_real_eig < 0, "max real eig %g", info.max_real_eig);
-  printf("auto, 240 states, threshold 100: %s, rtol %g, atol %g (state-scaled), max Re(eig) "
-         "%.4g\n", grind_dyn_method_name(info.method), info.rtol, info.atol, info.max_real_eig);
+  printf("sundials on request: rtol %g, atol %g (state-scaled)\n", info.rtol, info.atol);
   grind_dyn_free(d);
+
+  /* fixed-step ARKODE: copy (the copy restarts from the state it receives) and reset */
+  {
+    grind_dyn *p = make_or_die(s, 1.2e-4, GRIND_DYN_SUNDIALS_FIXED),
+              *q = make_or_die(s, 1.2e-4, GRIND_DYN_SUNDIALS_FIXED);
+    const double f[2] = {40, 250};
+    for (int k = 0; k < 100; k++) grind_dyn_advance(p, f);
+    CHECK(grind_dyn_copy(q, p) == 0, "copy (arkode-fixed)");
+    double yp[2], yq[2];
+    for (int k = 0; k < 50; k++) {
+      grind_dyn_advance(p, f);
+      grind_dyn_advance(q, f);
+    }
+    grind_dyn_output_free(p, yp);
+    grind_dyn_output_free(q, yq);
+    CHECK(fabs(yp[0] - yq[0]) <= 1e-13 * fabs(yp[1]) && fabs(yp[1] - yq[1]) <= 1e-13 * fabs(yp[1]),
+          "arkode-fixed copies diverged: (%.17g, %.17g) against (%.17g, %.17g)", yp[0], yp[1],
+          yq[0], yq[1]);
+    /* after reset, the same 50 steps from rest as a fresh model */
+    grind_dyn* r0 = make_or_die(s, 1.2e-4, GRIND_DYN_SUNDIALS_FIXED);
+    grind_dyn_reset(p);
+    for (int k = 0; k < 50; k++) {
+      grind_dyn_advance(p, f);
+      grind_dyn_advance(r0, f);
+    }
+    grind_dyn_output_free(p, yp);
+    grind_dyn_output_free(r0, yq);
+    CHECK(fabs(yp[0] - yq[0]) <= 1e-13 * fabs(yp[1]) && fabs(yp[1] - yq[1]) <= 1e-13 * fabs(yp[1]),
+          "arkode-fixed after reset: (%.17g, %.17g), fresh (%.17g, %.17g)", yp[0], yp[1], yq[0],
+          yq[1]);
+    grind_dyn_stats st;
+    grind_dyn_get_stats(p, &st);
+    CHECK(st.steps == 50 && st.lin_setups == 1, "after reset: %lld steps, %lld KLU setups",
+          (long long)st.steps, (long long)st.lin_setups);
+    grind_dyn_free(r0);
+    grind_dyn_free(p);
+    grind_dyn_free(q);
+  }
   grind_dyn_spec_free(s);
 
   /* copy and reset (checkpoints) */
@@ -714,24 +931,32 @@ int main(int argc, char** argv) {
     free_response(GRIND_DYN_ZOH, "dense");
     free_response(GRIND_DYN_SUNDIALS, "modal");
     free_response(GRIND_DYN_SUNDIALS, "dense");
+    free_response(GRIND_DYN_SUNDIALS_FIXED, "modal");   /* after set_state: a restart */
+    free_response(GRIND_DYN_SUNDIALS_FIXED, "dense");
   }
   if (CASE("step")) {
     step_response(GRIND_DYN_ZOH, "modal");
     step_response(GRIND_DYN_ZOH, "dense");
     step_response(GRIND_DYN_SUNDIALS, "modal");
     step_response(GRIND_DYN_SUNDIALS, "dense");
+    step_response(GRIND_DYN_SUNDIALS_FIXED, "modal");
+    step_response(GRIND_DYN_SUNDIALS_FIXED, "dense");
   }
   if (CASE("harmonic")) {
     harmonic(GRIND_DYN_ZOH);
     harmonic(GRIND_DYN_SUNDIALS);
+    harmonic(GRIND_DYN_SUNDIALS_FIXED);
   }
   if (CASE("frf")) frf_two_modes();
   if (CASE("cvode_vs_zoh")) cvode_vs_zoh();
+  if (CASE("fixed_vs_zoh")) fixed_vs_zoh();
+  if (CASE("fixed_static")) fixed_static();
   if (CASE("static")) static_compliance();
   if (CASE("validate")) validation();
   if (CASE("nonfinite")) {
     nonfinite(GRIND_DYN_ZOH);
     nonfinite(GRIND_DYN_SUNDIALS);
+    nonfinite(GRIND_DYN_SUNDIALS_FIXED);
   }
   if (CASE("api")) api();
   if (!ran) {

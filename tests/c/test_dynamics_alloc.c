@@ -9,7 +9,11 @@
  * output calls a closed loop makes) run under the counter:
  *   - ZOH, two modes with cross terms: must be zero;
  *   - SUNDIALS CVODE + KLU, a 40-state chain: CVODE is restarted every step and its KLU
- *     solver kept factored (dynamics_sundials.c), so this must be zero too.
+ *     solver kept factored (dynamics_sundials.c), so this must be zero too;
+ *   - fixed-step ARKODE + KLU, the same chain: make takes a warm-up step (KLU's analysis
+ *     and factorisation, ARKStep's vectors), then one ARKStep step per advance with the
+ *     one KLU factor: zero from the very first advance; after grind_dyn_set_state ARKStep
+ *     restarts from the new state (ARKStepReset and one refactorisation): zero too.
  * The counter is shown to work by counting one deliberate malloc, and by counting what
  * grind_dyn_make allocates.
  */
@@ -153,6 +157,40 @@ int main(void) {
   CHECK(st.failures == 0, "failures: %s", grind_dyn_last_error(v));
   CHECK(cvode == 0, "the CVODE advance allocated %ld times in 5000 steps", cvode);
   grind_dyn_free(v);
+
+  /* fixed-step ARKODE: the same chain */
+  grind_dyn* a = NULL;
+  alloc_calls = 0;
+  counting = 1;
+  rc = grind_dyn_make(cs, 1.2e-4, GRIND_DYN_SUNDIALS_FIXED, &a, err, sizeof err);
+  counting = 0;
+  const long amake = alloc_calls;
+  CHECK(rc == 0, "make (arkode-fixed): %s", err);
+  const long afirst = counted_advances(a, 1);
+  const long ark = counted_advances(a, 5000);
+  grind_dyn_get_stats(a, &st);
+  printf("ARKODE fixed step, 40-state chain: %ld allocator calls in make, %ld in the first "
+         "advance, %ld in the next 5000 (%lld ARKStep steps, %lld KLU factorisations, %lld "
+         "Jacobian copies)\n", amake, afirst, ark, (long long)st.solver_steps,
+         (long long)st.lin_setups, (long long)st.jac_evals);
+  CHECK(st.failures == 0, "failures: %s", grind_dyn_last_error(a));
+  CHECK(afirst == 0, "the first ARKODE advance allocated %ld times", afirst);
+  CHECK(ark == 0, "the ARKODE advance allocated %ld times in 5000 steps", ark);
+  CHECK(st.lin_setups == 1, "%lld KLU factorisations in 5001 steps: must be 1",
+        (long long)st.lin_setups);
+  /* a state set from outside: ARKStep restarts from it at the next advance */
+  double x0[40];
+  grind_dyn_get_state(a, x0);
+  CHECK(grind_dyn_set_state(a, x0) == 0, "set_state");
+  const long restart = counted_advances(a, 1);
+  const long after = counted_advances(a, 1000);
+  grind_dyn_get_stats(a, &st);
+  printf("ARKODE fixed step after set_state: %ld allocator calls in the restarting advance, "
+         "%ld in the next 1000 (%lld KLU factorisations in all)\n", restart, after,
+         (long long)st.lin_setups);
+  CHECK(restart == 0 && after == 0, "the ARKODE advance allocated %ld times in the restart, "
+        "%ld after it", restart, after);
+  grind_dyn_free(a);
   grind_dyn_spec_free(cs);
 
   if (failures) fprintf(stderr, "%d check(s) failed\n", failures);

@@ -11,7 +11,10 @@
  * steps it with the process time step with the force held over the step:
  *
  *   x_{k+1} = Phi x_k + Gamma u_k        (exact zero-order hold, small models), or
- *   x' = A x + B u_k on [t_k, t_k + dt]  (SUNDIALS CVODE, BDF + Newton + KLU, large ones)
+ *   x' = A x + B u_k on [t_k, t_k + dt]  (large ones: SUNDIALS ARKODE, one fixed step of
+ *                                         an L-stable ESDIRK with one KLU factor, the
+ *                                         real-time method; or CVODE, BDF + Newton +
+ *                                         KLU, adaptive and accurate but slow)
  *   y_k = C x_k + D u_k
  *
  * The output is split on purpose: C x_k (grind_dyn_output_free) is known before the
@@ -34,8 +37,9 @@
  *     err that names the entry ("mode 2 (wheel): zeta = -0.01: must be >= 0"; modes and
  *     matrix entries are numbered from 0, as in the arrays).  grind_dyn_make does all the
  *     allocation; grind_dyn_advance never calls the allocator on the zero-order-hold
- *     path; numerical trouble in a step is refused (state unchanged), counted, never a
- *     silent NaN.
+ *     and fixed-step ARKODE paths (nor, after its first step, on the CVODE one);
+ *     numerical trouble in a step is refused (state unchanged), counted, never a silent
+ *     NaN.
  */
 #ifndef GRIND_DYNAMICS_H
 #define GRIND_DYNAMICS_H
@@ -125,9 +129,9 @@ typedef struct grind_dyn_spec {
   double cvode_atol;            /* CVODE absolute tolerance (state units); default
                                  * rtol x the largest state of the static response to a
                                  * 1 N force, i.e. scaled to the model's own states */
-  int auto_zoh_max_states;      /* GRIND_DYN_AUTO uses ZOH up to this many states;
-                                 * default 1000 (make: ~2 s for the exponential, then
-                                 * 0.4 ms per step; CVODE is ~50x slower per step) */
+  int auto_zoh_max_states;      /* GRIND_DYN_AUTO uses ZOH up to this many states, the
+                                 * fixed-step ARKODE above; default 1000 (make: ~2 s for
+                                 * the exponential, then 0.4 ms per step) */
 } grind_dyn_spec;
 
 /* Zeroes spec (kind MODAL, no modes, D = 0, default options). */
@@ -174,10 +178,35 @@ GRIND_API void grind_dyn_spec_free(grind_dyn_spec* spec);
 /* ------------------------------------------------------------------------------------ */
 
 enum grind_dyn_method {
-  GRIND_DYN_AUTO = 0,      /* ZOH up to auto_zoh_max_states (1000) states, SUNDIALS above */
+  GRIND_DYN_AUTO = 0,      /* ZOH up to auto_zoh_max_states (1000) states, SUNDIALS_FIXED
+                            * above (the real-time choice) */
   GRIND_DYN_ZOH = 1,       /* exact zero-order hold, dense Phi and Gamma (n <= 4096) */
-  GRIND_DYN_SUNDIALS = 2,  /* CVODE BDF, Newton, sparse CSR Jacobian, KLU */
+  GRIND_DYN_SUNDIALS = 2,  /* CVODE BDF, Newton, sparse CSR Jacobian, KLU: adaptive, to
+                            * cvode_rtol/atol; restarted every step, so slow (~300 wall
+                            * seconds per simulated second at 2048 states) */
+  GRIND_DYN_SUNDIALS_FIXED = 3, /* ARKODE ARKStep, fixed step h = dt, no error control,
+                            * ESDIRK3(2)5L[2]SA (L-stable, order 3), the sparse I - gamma h A
+                            * factored once by KLU and reused for every step */
 };
+
+/* Which method, and what the fixed-step one costs in accuracy.
+ *
+ * ZOH is exact for the held force at any dt but dense: n^2 per step, n^3 to make.  For a
+ * large, stiff, linear model stepped at a fixed dt with a piecewise-constant input the
+ * real-time tool is GRIND_DYN_SUNDIALS_FIXED: one step of an implicit Runge-Kutta method
+ * per advance (five sparse products, four solves with the one KLU factor), a cost fixed
+ * and known in advance: no error control, no restarts, no refactorisation
+ * (stats.lin_setups stays 1).  Measured on the FE-like chain (bench/bench_dynamics.c, a
+ * 2-core machine): about 70 us per step at 200 states, 650 us at 2048, 50 times less
+ * than CVODE.  Its error against the ZOH is that of an order-3 method at h = dt: on a
+ * mode the one-step factor is off by about 5.4e-4 (2 pi f dt)^4, which adds up to about
+ * 5.4e-4 (2 pi f dt)^3 / zeta of the mode's amplitude (relative frequency shift -1.3e-8
+ * at 2 pi f dt = 0.05, -1e-5 at 0.3, -3.7e-4 at 0.75, i.e. 1 kHz at dt = 1.2e-4 s, where
+ * a damping ratio of 0.03 reads 0.0302), so the modes well below 1/dt are accurate; the
+ * modes far above 1/dt are damped out (L-stable) and leave only their static
+ * deflection, and the steady state under a constant force is exact (D - C A^-1 B u).
+ * GRIND_DYN_SUNDIALS integrates the same held-force problem to its tolerances
+ * adaptively; it is the reference for large models, not a real-time method. */
 
 /* The discretised model and its state (x, counters, the integrator's memory).  The
  * model part (A, B, C, D, Phi, Gamma, dt) is fixed at make; everything else changes. */
@@ -198,12 +227,13 @@ GRIND_API int grind_dyn_nstates(const grind_dyn* d);
 /* What make chose. */
 typedef struct grind_dyn_info {
   int nstates;
-  int method;                   /* GRIND_DYN_ZOH or GRIND_DYN_SUNDIALS (never AUTO) */
+  int method;                   /* GRIND_DYN_ZOH, _SUNDIALS or _SUNDIALS_FIXED (never AUTO) */
   double dt_s;
   double D[4];                  /* feedthrough */
   double static_compliance[4];  /* D - C A^{-1} B */
   double max_real_eig;          /* of A; NAN when not computed (sparse, n > 500) */
-  double rtol, atol;            /* CVODE tolerances in use (0 for ZOH) */
+  double rtol, atol;            /* CVODE tolerances in use (0 for ZOH and SUNDIALS_FIXED:
+                                 * no error control) */
 } grind_dyn_info;
 GRIND_API void grind_dyn_get_info(const grind_dyn* d, grind_dyn_info* info);
 
@@ -216,7 +246,11 @@ GRIND_API void grind_dyn_output(const grind_dyn* d, const double u[2], double y[
 
 /* x_{k+1} from x_k with u = [Fy, Fz] held over dt.  Allocates nothing: the ZOH path is
  * one matrix-vector product; the SUNDIALS path restarts CVODE and refactors KLU in place
- * (only the very first advance allocates, for KLU's analysis).  Returns 0, or
+ * (only its very first advance allocates, for KLU's analysis); the SUNDIALS_FIXED path
+ * takes one ARKODE step with the KLU factor it keeps (make took a warm-up step, so none
+ * of its advances allocates).  After grind_dyn_reset, set_state, copy or a refused step,
+ * SUNDIALS_FIXED's next advance restarts ARKODE from the new state and refactors once
+ * (no allocation either).  Returns 0, or
  * GRIND_ENUMERIC when u is not finite, the integrator failed or the new state is not
  * finite: then the state is left at x_k, the failure is counted (grind_dyn_get_stats)
  * and grind_dyn_last_error says why. */
@@ -237,17 +271,20 @@ typedef struct grind_dyn_stats {
   int64_t steps;            /* successful advances */
   int64_t failures;         /* refused advances (each also counted below) */
   int64_t nonfinite;        /*   non-finite force or resulting state */
-  int64_t solver_failures;  /*   CVODE returned an error */
-  int64_t solver_steps;     /* CVODE internal steps, summed over advances */
-  int64_t rhs_evals;        /* CVODE right-hand-side evaluations */
-  int64_t jac_evals;        /* CVODE Jacobian evaluations (copies of A) */
-  int64_t lin_setups;       /* CVODE linear-solver setups (KLU refactorisations) */
+  int64_t solver_failures;  /*   the integrator (CVODE, ARKODE) returned an error */
+  int64_t solver_steps;     /* CVODE / ARKODE internal steps, summed over advances
+                             * (ARKODE fixed step: one per advance) */
+  int64_t rhs_evals;        /* right-hand-side evaluations (A x + B u) */
+  int64_t jac_evals;        /* Jacobian evaluations (copies of A) */
+  int64_t lin_setups;       /* linear-solver setups (KLU factorisations; fixed-step
+                             * ARKODE: the 1 of make, or 1 per restart after a state
+                             * change, for the whole run) */
 } grind_dyn_stats;
 GRIND_API void grind_dyn_get_stats(const grind_dyn* d, grind_dyn_stats* st);
 
 /* The reason for the last refused advance ("" if none). */
 GRIND_API const char* grind_dyn_last_error(const grind_dyn* d);
-/* "auto", "zoh", "sundials" ("unknown" otherwise). */
+/* "auto", "zoh", "sundials", "arkode-fixed" ("unknown" otherwise). */
 GRIND_API const char* grind_dyn_method_name(int method);
 
 #ifdef __cplusplus
