@@ -6,3 +6,7 @@ target_link_libraries(grind-bench-process PRIVATE grind::grind_static)
 target_compile_definitions(grind-bench-process PRIVATE _DEFAULT_SOURCE
   GRIND_BENCH_BUILD="${CMAKE_BUILD_TYPE} build, ${CMAKE_C_COMPILER_ID} ${CMAKE_C_COMPILER_VERSION}, GRIND_NATIVE=${GRIND_NATIVE}")
 include(${CMAKE_CURRENT_SOURCE_DIR}/dynamics.cmake)
+# grind-bench-loop: the closed loop (structure + unbalance) beside the rigid process.
+add_executable(grind-bench-loop bench_loop.c)
+target_link_libraries(grind-bench-loop PRIVATE grind::grind_static)
+target_compile_definitions(grind-bench-loop PRIVATE _DEFAULT_SOURCE)

@@ -21,7 +21,7 @@ from . import native
 from .config import ConfigError, read_toml
 
 BODIES = {"wheel": 0, "workpiece": 1}
-METHODS = {"auto": 0, "zoh": 1, "sundials": 2}
+METHODS = {"auto": 0, "zoh": 1, "sundials": 2, "arkode-fixed": 3}
 
 
 class Mode(C.Structure):
@@ -112,7 +112,7 @@ def load(path: str | Path) -> MachineFile:
             raise ConfigError(f"{path}: unknown key machine.{k}; keys: {', '.join(sorted(MACHINE_KEYS))}")
     mf.method = m.get("method", "auto")
     if mf.method not in METHODS:
-        raise _err(path, "machine.method", mf.method, "allowed: auto, zoh, sundials")
+        raise _err(path, "machine.method", mf.method, "allowed: " + ", ".join(METHODS))
     mf.diverge_limit_m = _number(path, "machine.diverge_limit_mm", m.get("diverge_limit_mm", 1.0), 0) * 1e-3
 
     if "state_space" in doc and ("mode" in doc or "residual" in doc):
