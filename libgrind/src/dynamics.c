@@ -20,6 +20,7 @@
  * fixed-step ARKODE, which keeps its own copy of the state, restarts from the new one.
  */
 #include "dynamics_internal.h"
+#include "internal.h"
 #include "linalg.h"
 
 #include <klu.h>
@@ -39,15 +40,6 @@ _Static_assert(sizeof(SuiteSparse_long) == sizeof(int64_t),
 /* Small helpers                                                                         */
 /* ------------------------------------------------------------------------------------ */
 
-static int fail(char* err, size_t errsz, int code, const char* fmt, ...) {
-  if (err && errsz) {
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err, errsz, fmt, ap);
-    va_end(ap);
-  }
-  return code;
-}
 
 static const char* body_name(int body) {
   return body == GRIND_DYN_WHEEL ? "wheel" : body == GRIND_DYN_WORKPIECE ? "workpiece" : "?";
@@ -85,19 +77,19 @@ static int check_sym_psd(const double M[4], int allow_zero, const char* what, ch
                          size_t errsz) {
   for (int i = 0; i < 4; i++)
     if (!isfinite(M[i]))
-      return fail(err, errsz, GRIND_EINVAL, "%s[%d][%d] = %g: must be finite", what, i / 2,
+      return grind_fail(err, errsz, GRIND_EINVAL, "%s[%d][%d] = %g: must be finite", what, i / 2,
                   i % 2, M[i]);
   const double scale = fmax(fmax(fabs(M[0]), fabs(M[1])), fmax(fabs(M[2]), fabs(M[3])));
   if (scale == 0)
     return allow_zero ? GRIND_OK
-                      : fail(err, errsz, GRIND_EINVAL, "%s = 0: must not be zero", what);
+                      : grind_fail(err, errsz, GRIND_EINVAL, "%s = 0: must not be zero", what);
   if (fabs(M[1] - M[2]) > 1e-9 * scale)
-    return fail(err, errsz, GRIND_EINVAL, "%s[0][1] = %g, %s[1][0] = %g: must be symmetric",
+    return grind_fail(err, errsz, GRIND_EINVAL, "%s[0][1] = %g, %s[1][0] = %g: must be symmetric",
                 what, M[1], what, M[2]);
   double l[2], e[2][2];
   sym2_eig(M[0], 0.5 * (M[1] + M[2]), M[3], l, e);
   if (l[1] < -1e-9 * scale)
-    return fail(err, errsz, GRIND_EINVAL,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "%s: eigenvalues %g and %g: must be positive semi-definite", what, l[0], l[1]);
   return GRIND_OK;
 }
@@ -105,13 +97,13 @@ static int check_sym_psd(const double M[4], int allow_zero, const char* what, ch
 static int check_matrix(const grind_dyn_matrix* m, int rows, int cols, const char* what,
                         const char* shape, char* err, size_t errsz) {
   if (m->rows != rows || m->cols != cols)
-    return fail(err, errsz, GRIND_EINVAL, "%s: %d x %d: must be %s = %d x %d", what, m->rows,
+    return grind_fail(err, errsz, GRIND_EINVAL, "%s: %d x %d: must be %s = %d x %d", what, m->rows,
                 m->cols, shape, rows, cols);
-  if (!m->v) return fail(err, errsz, GRIND_EINVAL, "%s: NULL values", what);
+  if (!m->v) return grind_fail(err, errsz, GRIND_EINVAL, "%s: NULL values", what);
   for (int i = 0; i < rows; i++)
     for (int j = 0; j < cols; j++)
       if (!isfinite(m->v[(size_t)i * cols + j]))
-        return fail(err, errsz, GRIND_EINVAL, "%s[%d][%d] = %g: must be finite", what, i, j,
+        return grind_fail(err, errsz, GRIND_EINVAL, "%s[%d][%d] = %g: must be finite", what, i, j,
                     m->v[(size_t)i * cols + j]);
   return GRIND_OK;
 }
@@ -122,23 +114,23 @@ static int check_matrix(const grind_dyn_matrix* m, int rows, int cols, const cha
 
 static int check_mode(const grind_dyn_mode* md, int i, char* err, size_t errsz) {
   if (md->body != GRIND_DYN_WHEEL && md->body != GRIND_DYN_WORKPIECE)
-    return fail(err, errsz, GRIND_EINVAL,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "mode %d: body = %d: must be GRIND_DYN_WHEEL (0) or GRIND_DYN_WORKPIECE (1)",
                 i, md->body);
   const char* b = body_name(md->body);
   if (!(isfinite(md->f_hz) && md->f_hz > 0))
-    return fail(err, errsz, GRIND_EINVAL, "mode %d (%s): f_hz = %g: must be > 0 and finite",
+    return grind_fail(err, errsz, GRIND_EINVAL, "mode %d (%s): f_hz = %g: must be > 0 and finite",
                 i, b, md->f_hz);
   if (!(isfinite(md->zeta) && md->zeta >= 0))
-    return fail(err, errsz, GRIND_EINVAL, "mode %d (%s): zeta = %g: must be >= 0", i, b,
+    return grind_fail(err, errsz, GRIND_EINVAL, "mode %d (%s): zeta = %g: must be >= 0", i, b,
                 md->zeta);
   if (md->kind == GRIND_DYN_MODE_MASS) {
     if (!(isfinite(md->mass_kg) && md->mass_kg > 0))
-      return fail(err, errsz, GRIND_EINVAL, "mode %d (%s): mass_kg = %g: must be > 0", i, b,
+      return grind_fail(err, errsz, GRIND_EINVAL, "mode %d (%s): mass_kg = %g: must be > 0", i, b,
                   md->mass_kg);
     const double nd = hypot(md->dir[0], md->dir[1]);
     if (!(isfinite(nd) && fabs(nd - 1) <= 1e-6))
-      return fail(err, errsz, GRIND_EINVAL,
+      return grind_fail(err, errsz, GRIND_EINVAL,
                   "mode %d (%s): dir = (%g, %g): must be a unit vector (its length is %g)", i,
                   b, md->dir[0], md->dir[1], nd);
   } else if (md->kind == GRIND_DYN_MODE_RESIDUE) {
@@ -147,7 +139,7 @@ static int check_mode(const grind_dyn_mode* md, int i, char* err, size_t errsz) 
     int rc = check_sym_psd(md->residue, 0, what, err, errsz);
     if (rc) return rc;
   } else {
-    return fail(err, errsz, GRIND_EINVAL,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "mode %d (%s): kind = %d: must be GRIND_DYN_MODE_MASS (0) or "
                 "GRIND_DYN_MODE_RESIDUE (1)", i, b, md->kind);
   }
@@ -155,31 +147,31 @@ static int check_mode(const grind_dyn_mode* md, int i, char* err, size_t errsz) 
 }
 
 static int check_csr(const grind_dyn_csr* a, char* err, size_t errsz) {
-  if (a->n < 1) return fail(err, errsz, GRIND_EINVAL, "A_csr.n = %d: must be >= 1", a->n);
-  if (a->nnz < 0) return fail(err, errsz, GRIND_EINVAL, "A_csr.nnz = %d: must be >= 0", a->nnz);
+  if (a->n < 1) return grind_fail(err, errsz, GRIND_EINVAL, "A_csr.n = %d: must be >= 1", a->n);
+  if (a->nnz < 0) return grind_fail(err, errsz, GRIND_EINVAL, "A_csr.nnz = %d: must be >= 0", a->nnz);
   if (!a->rowptr || (a->nnz > 0 && (!a->colind || !a->values)))
-    return fail(err, errsz, GRIND_EINVAL, "A_csr: NULL rowptr, colind or values");
+    return grind_fail(err, errsz, GRIND_EINVAL, "A_csr: NULL rowptr, colind or values");
   if (a->rowptr[0] != 0)
-    return fail(err, errsz, GRIND_EINVAL, "A_csr.rowptr[0] = %d: must be 0", a->rowptr[0]);
+    return grind_fail(err, errsz, GRIND_EINVAL, "A_csr.rowptr[0] = %d: must be 0", a->rowptr[0]);
   for (int i = 0; i < a->n; i++)
     if (a->rowptr[i + 1] < a->rowptr[i])
-      return fail(err, errsz, GRIND_EINVAL, "A_csr.rowptr[%d] = %d: must be >= rowptr[%d] = %d",
+      return grind_fail(err, errsz, GRIND_EINVAL, "A_csr.rowptr[%d] = %d: must be >= rowptr[%d] = %d",
                   i + 1, a->rowptr[i + 1], i, a->rowptr[i]);
   if (a->rowptr[a->n] != a->nnz)
-    return fail(err, errsz, GRIND_EINVAL, "A_csr.rowptr[%d] = %d: must equal nnz = %d", a->n,
+    return grind_fail(err, errsz, GRIND_EINVAL, "A_csr.rowptr[%d] = %d: must equal nnz = %d", a->n,
                 a->rowptr[a->n], a->nnz);
   for (int i = 0; i < a->n; i++) {
     for (int k = a->rowptr[i]; k < a->rowptr[i + 1]; k++) {
       const int j = a->colind[k];
       if (j < 0 || j >= a->n)
-        return fail(err, errsz, GRIND_EINVAL, "A_csr.colind[%d] = %d (row %d): must be in [0, %d)",
+        return grind_fail(err, errsz, GRIND_EINVAL, "A_csr.colind[%d] = %d (row %d): must be in [0, %d)",
                     k, j, i, a->n);
       if (!isfinite(a->values[k]))
-        return fail(err, errsz, GRIND_EINVAL, "A[%d][%d] = %g (A_csr.values[%d]): must be finite",
+        return grind_fail(err, errsz, GRIND_EINVAL, "A[%d][%d] = %g (A_csr.values[%d]): must be finite",
                     i, j, a->values[k], k);
       for (int q = a->rowptr[i]; q < k; q++)
         if (a->colind[q] == j)
-          return fail(err, errsz, GRIND_EINVAL, "A_csr: row %d has column %d twice", i, j);
+          return grind_fail(err, errsz, GRIND_EINVAL, "A_csr: row %d has column %d twice", i, j);
     }
   }
   return GRIND_OK;
@@ -187,36 +179,36 @@ static int check_csr(const grind_dyn_csr* a, char* err, size_t errsz) {
 
 static int check_options(const grind_dyn_spec* s, char* err, size_t errsz) {
   if (!(isfinite(s->cvode_rtol) && s->cvode_rtol >= 0 && s->cvode_rtol < 1))
-    return fail(err, errsz, GRIND_EINVAL, "cvode_rtol = %g: must be in (0, 1), or 0 for 1e-8",
+    return grind_fail(err, errsz, GRIND_EINVAL, "cvode_rtol = %g: must be in (0, 1), or 0 for 1e-8",
                 s->cvode_rtol);
   if (!(isfinite(s->cvode_atol) && s->cvode_atol >= 0))
-    return fail(err, errsz, GRIND_EINVAL,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "cvode_atol = %g: must be > 0, or 0 for the state-scaled default", s->cvode_atol);
   if (s->auto_zoh_max_states < 0)
-    return fail(err, errsz, GRIND_EINVAL, "auto_zoh_max_states = %d: must be >= 0 (0: 1000)",
+    return grind_fail(err, errsz, GRIND_EINVAL, "auto_zoh_max_states = %d: must be >= 0 (0: 1000)",
                 s->auto_zoh_max_states);
   return GRIND_OK;
 }
 
 static int check_structure(const grind_dyn_spec* s, char* err, size_t errsz) {
-  if (!s) return fail(err, errsz, GRIND_EINVAL, "spec: NULL");
+  if (!s) return grind_fail(err, errsz, GRIND_EINVAL, "spec: NULL");
   int rc = check_options(s, err, errsz);
   if (rc) return rc;
   switch (s->kind) {
     case GRIND_DYN_MODAL:
       if (s->nmodes < 0)
-        return fail(err, errsz, GRIND_EINVAL, "nmodes = %d: must be >= 0", s->nmodes);
+        return grind_fail(err, errsz, GRIND_EINVAL, "nmodes = %d: must be >= 0", s->nmodes);
       if (s->nmodes > 0 && !s->modes)
-        return fail(err, errsz, GRIND_EINVAL, "modes: NULL with nmodes = %d", s->nmodes);
+        return grind_fail(err, errsz, GRIND_EINVAL, "modes: NULL with nmodes = %d", s->nmodes);
       for (int i = 0; i < s->nmodes; i++)
         if ((rc = check_mode(&s->modes[i], i, err, errsz))) return rc;
       return check_sym_psd(s->D, 1, "D", err, errsz);
     case GRIND_DYN_DENSE: {
       if (s->A.rows != s->A.cols)
-        return fail(err, errsz, GRIND_EINVAL, "A: %d x %d: must be square", s->A.rows,
+        return grind_fail(err, errsz, GRIND_EINVAL, "A: %d x %d: must be square", s->A.rows,
                     s->A.cols);
       const int n = s->A.rows;
-      if (n < 1) return fail(err, errsz, GRIND_EINVAL, "A: %d x %d: must have n >= 1", n, n);
+      if (n < 1) return grind_fail(err, errsz, GRIND_EINVAL, "A: %d x %d: must have n >= 1", n, n);
       if ((rc = check_matrix(&s->A, n, n, "A", "n x n", err, errsz))) return rc;
       if ((rc = check_matrix(&s->B, n, 2, "B", "n x 2", err, errsz))) return rc;
       if ((rc = check_matrix(&s->C, 2, n, "C", "2 x n", err, errsz))) return rc;
@@ -230,13 +222,13 @@ static int check_structure(const grind_dyn_spec* s, char* err, size_t errsz) {
       break;
     }
     default:
-      return fail(err, errsz, GRIND_EINVAL,
+      return grind_fail(err, errsz, GRIND_EINVAL,
                   "kind = %d: must be GRIND_DYN_MODAL (0), GRIND_DYN_DENSE (1) or "
                   "GRIND_DYN_SPARSE (2)", s->kind);
   }
   for (int i = 0; i < 4; i++)
     if (!isfinite(s->D[i]))
-      return fail(err, errsz, GRIND_EINVAL, "D[%d][%d] = %g: must be finite", i / 2, i % 2,
+      return grind_fail(err, errsz, GRIND_EINVAL, "D[%d][%d] = %g: must be finite", i / 2, i % 2,
                   s->D[i]);
   return GRIND_OK;
 }
@@ -430,18 +422,18 @@ static int prepare(const grind_dyn_spec* s, grind_dyn_ss* ss, double* max_re, ch
   rc = s->kind == GRIND_DYN_MODAL ? realise_modal(s, ss)
        : s->kind == GRIND_DYN_DENSE ? realise_dense(s, ss)
                                     : realise_sparse(s, ss);
-  if (rc) return fail(err, errsz, rc, "out of memory realising the model");
+  if (rc) return grind_fail(err, errsz, rc, "out of memory realising the model");
   memcpy(ss->D, s->D, sizeof ss->D);
   if (ss->n >= 1 && ss->n <= GRIND_DYN_EIG_CHECK_MAX) {
     rc = ss_max_real_eig(ss, max_re);
     if (rc) {
       ss_free(ss);
-      return fail(err, errsz, rc, "A: the eigenvalue computation failed");
+      return grind_fail(err, errsz, rc, "A: the eigenvalue computation failed");
     }
     /* Modal models are stable by construction (zeta = 0 is allowed: undamped modes). */
     if (s->kind != GRIND_DYN_MODAL && !(*max_re < 0)) {
       ss_free(ss);
-      return fail(err, errsz, GRIND_EINVAL,
+      return grind_fail(err, errsz, GRIND_EINVAL,
                   "A: largest real part of its eigenvalues = %g: must be < 0 (the model is "
                   "unstable or undamped)", *max_re);
     }
@@ -502,7 +494,7 @@ static int ss_static(const grind_dyn_ss* ss, double G[4], double* xref, char* er
   const int n = ss->n;
   if (n == 0) return GRIND_OK;
   double* X = malloc(2 * (size_t)n * sizeof *X);   /* column-major n x 2 */
-  if (!X) return fail(err, errsz, GRIND_ENOMEM, "out of memory (static compliance)");
+  if (!X) return grind_fail(err, errsz, GRIND_ENOMEM, "out of memory (static compliance)");
   for (int i = 0; i < n; i++) {
     X[i] = ss->B[2 * i];
     X[n + i] = ss->B[2 * i + 1];
@@ -514,7 +506,7 @@ static int ss_static(const grind_dyn_ss* ss, double G[4], double* xref, char* er
   lu_free(&lu);
   if (rc) {
     free(X);
-    return fail(err, errsz, rc, "A: singular (KLU status %d): no static compliance",
+    return grind_fail(err, errsz, rc, "A: singular (KLU status %ld): no static compliance",
                 lu.common.status);
   }
   double m = 0;
@@ -544,10 +536,10 @@ int grind_dyn_static_compliance(const grind_dyn_spec* spec, double G[4], char* e
 int grind_dyn_frf(const grind_dyn_spec* spec, int nfreq, const double* f_hz, double* H_re,
                   double* H_im, char* err, size_t errsz) {
   if (nfreq < 0 || (nfreq > 0 && (!f_hz || !H_re || !H_im)))
-    return fail(err, errsz, GRIND_EINVAL, "grind_dyn_frf: nfreq = %d or NULL arrays", nfreq);
+    return grind_fail(err, errsz, GRIND_EINVAL, "grind_dyn_frf: nfreq = %d or NULL arrays", nfreq);
   for (int q = 0; q < nfreq; q++)
     if (!(isfinite(f_hz[q]) && f_hz[q] >= 0))
-      return fail(err, errsz, GRIND_EINVAL, "f_hz[%d] = %g: must be >= 0 and finite", q,
+      return grind_fail(err, errsz, GRIND_EINVAL, "f_hz[%d] = %g: must be >= 0 and finite", q,
                   f_hz[q]);
   grind_dyn_ss ss;
   double re;
@@ -560,7 +552,7 @@ int grind_dyn_frf(const grind_dyn_spec* spec, int nfreq, const double* f_hz, dou
   double* X = malloc((size_t)(N > 0 ? 2 * N : 1) * sizeof *X);
   sparse_lu lu = {0};
   if (!rp || !ci || !v || !X) {
-    rc = fail(err, errsz, GRIND_ENOMEM, "out of memory (frequency response)");
+    rc = grind_fail(err, errsz, GRIND_ENOMEM, "out of memory (frequency response)");
     goto done;
   }
   /* Pattern (values of the w blocks filled per frequency); rows sorted by column. */
@@ -585,7 +577,7 @@ int grind_dyn_frf(const grind_dyn_spec* spec, int nfreq, const double* f_hz, dou
   }
   rp[N] = k;
   if (n > 0 && (rc = lu_analyze(&lu, N, rp, ci))) {
-    rc = fail(err, errsz, rc, "frequency response: KLU analysis failed");
+    rc = grind_fail(err, errsz, rc, "frequency response: KLU analysis failed");
     goto done;
   }
   for (int q = 0; q < nfreq; q++) {
@@ -600,14 +592,14 @@ int grind_dyn_frf(const grind_dyn_spec* spec, int nfreq, const double* f_hz, dou
       v[rp[n + i]] = w;        /* first entry of row n + i: column i */
     }
     if ((rc = lu_factor(&lu, rp, ci, v))) {
-      rc = fail(err, errsz, rc, "f_hz[%d] = %g: j w I - A is singular (an undamped mode?)",
+      rc = grind_fail(err, errsz, rc, "f_hz[%d] = %g: j w I - A is singular (an undamped mode?)",
                 q, f_hz[q]);
       goto done;
     }
     for (int j = 0; j < 2; j++)
       for (int64_t i = 0; i < N; i++) X[j * N + i] = i < n ? ss.B[2 * i + j] : 0.0;
     if ((rc = lu_solve(&lu, N, 2, X))) {
-      rc = fail(err, errsz, rc, "frequency response: KLU solve failed");
+      rc = grind_fail(err, errsz, rc, "frequency response: KLU solve failed");
       goto done;
     }
     for (int o = 0; o < 2; o++)
@@ -639,29 +631,29 @@ void grind_dyn_spec_free(grind_dyn_spec* spec) { free(spec); }
 
 int grind_dyn_chain_spec(const grind_dyn_chain* c, grind_dyn_spec** out, char* err,
                          size_t errsz) {
-  if (!out) return fail(err, errsz, GRIND_EINVAL, "grind_dyn_chain_spec: NULL out");
+  if (!out) return grind_fail(err, errsz, GRIND_EINVAL, "grind_dyn_chain_spec: NULL out");
   *out = NULL;
-  if (!c) return fail(err, errsz, GRIND_EINVAL, "chain: NULL");
+  if (!c) return grind_fail(err, errsz, GRIND_EINVAL, "chain: NULL");
   if (c->nodes < 1 || c->nodes > 1 << 22)
-    return fail(err, errsz, GRIND_EINVAL, "chain.nodes = %d: must be in [1, %d]", c->nodes,
+    return grind_fail(err, errsz, GRIND_EINVAL, "chain.nodes = %d: must be in [1, %d]", c->nodes,
                 1 << 22);
   if (!(isfinite(c->node_mass_kg) && c->node_mass_kg > 0))
-    return fail(err, errsz, GRIND_EINVAL, "chain.node_mass_kg = %g: must be > 0",
+    return grind_fail(err, errsz, GRIND_EINVAL, "chain.node_mass_kg = %g: must be > 0",
                 c->node_mass_kg);
   const double* K = c->link_stiffness_N_per_m;
   int rc = check_sym_psd(K, 0, "chain.link_stiffness_N_per_m", err, errsz);
   if (rc) return rc;
   if (!(K[0] * K[3] - K[1] * K[2] > 0))
-    return fail(err, errsz, GRIND_EINVAL,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "chain.link_stiffness_N_per_m: determinant %g: must be positive definite",
                 K[0] * K[3] - K[1] * K[2]);
   if (!(isfinite(c->alpha_s) && c->alpha_s >= 0))
-    return fail(err, errsz, GRIND_EINVAL, "chain.alpha_s = %g: must be >= 0", c->alpha_s);
+    return grind_fail(err, errsz, GRIND_EINVAL, "chain.alpha_s = %g: must be >= 0", c->alpha_s);
   if (!(isfinite(c->beta_per_s) && c->beta_per_s >= 0))
-    return fail(err, errsz, GRIND_EINVAL, "chain.beta_per_s = %g: must be >= 0", c->beta_per_s);
+    return grind_fail(err, errsz, GRIND_EINVAL, "chain.beta_per_s = %g: must be >= 0", c->beta_per_s);
   for (int i = 0; i < 4; i++)
     if (!isfinite(c->D[i]))
-      return fail(err, errsz, GRIND_EINVAL, "chain.D[%d][%d] = %g: must be finite", i / 2,
+      return grind_fail(err, errsz, GRIND_EINVAL, "chain.D[%d][%d] = %g: must be finite", i / 2,
                   i % 2, c->D[i]);
 
   const int N = c->nodes, n = 4 * N;
@@ -671,7 +663,7 @@ int grind_dyn_chain_spec(const grind_dyn_chain* c, grind_dyn_spec** out, char* e
   const size_t bytes = sizeof(grind_dyn_spec) + sizeof(int) * ((size_t)n + 1 + (size_t)nnz) +
                        sizeof(double) * ((size_t)nnz + 4 * (size_t)n) + 64;
   grind_dyn_spec* s = calloc(1, bytes);
-  if (!s) return fail(err, errsz, GRIND_ENOMEM, "chain: out of memory (%zu bytes)", bytes);
+  if (!s) return grind_fail(err, errsz, GRIND_ENOMEM, "chain: out of memory (%zu bytes)", bytes);
   /* Layout: the spec, then the double arrays (aligned), then the int arrays. */
   double* values = (double*)(s + 1);
   double* B = values + nnz;
@@ -742,17 +734,17 @@ void grind_dyn_free(grind_dyn* d) {
 
 int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dyn** out,
                    char* err, size_t errsz) {
-  if (!out) return fail(err, errsz, GRIND_EINVAL, "grind_dyn_make: NULL out");
+  if (!out) return grind_fail(err, errsz, GRIND_EINVAL, "grind_dyn_make: NULL out");
   *out = NULL;
   if (!(isfinite(dt_s) && dt_s > 0))
-    return fail(err, errsz, GRIND_EINVAL, "dt_s = %g: must be a positive finite number", dt_s);
+    return grind_fail(err, errsz, GRIND_EINVAL, "dt_s = %g: must be a positive finite number", dt_s);
   if (method != GRIND_DYN_AUTO && method != GRIND_DYN_ZOH && method != GRIND_DYN_SUNDIALS &&
       method != GRIND_DYN_SUNDIALS_FIXED)
-    return fail(err, errsz, GRIND_EINVAL,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "method = %d: must be GRIND_DYN_AUTO (0), GRIND_DYN_ZOH (1), "
                 "GRIND_DYN_SUNDIALS (2) or GRIND_DYN_SUNDIALS_FIXED (3)", method);
   grind_dyn* d = calloc(1, sizeof *d);
-  if (!d) return fail(err, errsz, GRIND_ENOMEM, "out of memory");
+  if (!d) return grind_fail(err, errsz, GRIND_ENOMEM, "out of memory");
   d->dt = dt_s;
   int rc = prepare(spec, &d->ss, &d->max_re, err, errsz);
   if (rc) goto fail;
@@ -771,7 +763,7 @@ int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dy
                                    : method;
   if (n == 0) m = GRIND_DYN_ZOH;   /* a pure feedthrough has nothing to integrate */
   if (m == GRIND_DYN_ZOH && n > GRIND_DYN_ZOH_MAX) {
-    rc = fail(err, errsz, GRIND_EINVAL,
+    rc = grind_fail(err, errsz, GRIND_EINVAL,
               "method zoh: %d states: dense Phi is limited to %d states; use "
               "GRIND_DYN_SUNDIALS_FIXED or GRIND_DYN_SUNDIALS", n, GRIND_DYN_ZOH_MAX);
     goto fail;
@@ -790,7 +782,7 @@ int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dy
       const int la = grind_la_expm_zoh(n, 2, A, d->ss.B, dt_s, d->Phi, d->Gamma);
       free(A);
       if (la != GRIND_LA_OK) {
-        rc = fail(err, errsz, la == GRIND_LA_ENOMEM ? GRIND_ENOMEM : GRIND_EINVAL,
+        rc = grind_fail(err, errsz, la == GRIND_LA_ENOMEM ? GRIND_ENOMEM : GRIND_EINVAL,
                   "A: the matrix exponential for the zero-order hold failed (code %d)", la);
         goto fail;
       }
@@ -811,7 +803,7 @@ int grind_dyn_make(const grind_dyn_spec* spec, double dt_s, int method, grind_dy
   *out = d;
   return GRIND_OK;
 nomem:
-  rc = fail(err, errsz, GRIND_ENOMEM, "out of memory (%d states)", d->ss.n);
+  rc = grind_fail(err, errsz, GRIND_ENOMEM, "out of memory (%d states)", d->ss.n);
 fail:
   grind_dyn_free(d);
   return rc;

@@ -18,6 +18,11 @@ typedef struct grind_footprint {
   int trimmed;         /* rows behind the lowest point were left out (see engage.c) */
 } grind_footprint;
 
+/* model.c: writes a message into err (when given) and returns code.  Every maker's error
+ * path goes through it, so messages are formatted one way. */
+int grind_fail(char* err, size_t errsz, int code, const char* fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+
 /* engage.c */
 /* Finds the rows and columns under the wheel at pose p and fills s->wheel_z, s->w_sin and
  * s->w_cos for rows [iy0, iy1).  Leaves out the trailing rows that the wheel cannot cut

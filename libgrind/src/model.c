@@ -49,21 +49,21 @@ void grind_config_default(grind_config* c) {
   c->filter_tau_s = 0;
 }
 
-static int fail(char* err, size_t errsz, const char* fmt, ...) {
+int grind_fail(char* err, size_t errsz, int code, const char* fmt, ...) {
   if (err && errsz) {
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(err, errsz, fmt, ap);
     va_end(ap);
   }
-  return GRIND_EINVAL;
+  return code;
 }
 
 /* A positive finite value, or a message naming it. */
 #define REQUIRE_POS(field)                                                              \
   do {                                                                                  \
     if (!(isfinite(c->field) && c->field > 0))                                          \
-      return fail(err, errsz, #field " = %g: must be a positive finite number", c->field); \
+      return grind_fail(err, errsz, GRIND_EINVAL, #field " = %g: must be a positive finite number", c->field); \
   } while (0)
 
 static double physical_memory_bytes(void) {
@@ -72,7 +72,7 @@ static double physical_memory_bytes(void) {
 }
 
 int grind_model_make(const grind_config* c, grind_model* m, char* err, size_t errsz) {
-  if (!c || !m) return fail(err, errsz, "grind_model_make: NULL argument");
+  if (!c || !m) return grind_fail(err, errsz, GRIND_EINVAL, "grind_model_make: NULL argument");
   REQUIRE_POS(wheel_diameter_m);
   REQUIRE_POS(wheel_width_m);
   REQUIRE_POS(workpiece_length_m);
@@ -84,37 +84,37 @@ int grind_model_make(const grind_config* c, grind_model* m, char* err, size_t er
   REQUIRE_POS(chip_thickness_ref_m);
   REQUIRE_POS(dt_s);
   if (c->wheel_spin != 1 && c->wheel_spin != -1)
-    return fail(err, errsz, "wheel_spin = %d: must be +1 or -1", c->wheel_spin);
+    return grind_fail(err, errsz, GRIND_EINVAL, "wheel_spin = %d: must be +1 or -1", c->wheel_spin);
   if (!(isfinite(c->n) && c->n >= 0 && c->n < 1))
-    return fail(err, errsz, "n = %g: must be in [0, 1) so that eps = 1 - n > 0", c->n);
+    return grind_fail(err, errsz, GRIND_EINVAL, "n = %g: must be in [0, 1) so that eps = 1 - n > 0", c->n);
   if (!(c->contact_stiffness_N_per_m > 0) || isnan(c->contact_stiffness_N_per_m))
-    return fail(err, errsz, "contact_stiffness_N_per_m = %g: must be > 0 (inf for rigid)",
+    return grind_fail(err, errsz, GRIND_EINVAL, "contact_stiffness_N_per_m = %g: must be > 0 (inf for rigid)",
                 c->contact_stiffness_N_per_m);
   if (!(isfinite(c->filter_tau_s) && c->filter_tau_s >= 0))
-    return fail(err, errsz, "filter_tau_s = %g: must be >= 0 (0 disables the filter)",
+    return grind_fail(err, errsz, GRIND_EINVAL, "filter_tau_s = %g: must be >= 0 (0 disables the filter)",
                 c->filter_tau_s);
   if (c->wheel_width_m > c->workpiece_width_m * (1 + 1e-12))
-    return fail(err, errsz,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "wheel_width_m = %g is wider than workpiece_width_m = %g: the wheel must fit "
                 "on the workpiece", c->wheel_width_m, c->workpiece_width_m);
   if (c->dx_m > c->wheel_width_m)
-    return fail(err, errsz, "dx_m = %g: must not exceed wheel_width_m = %g", c->dx_m,
+    return grind_fail(err, errsz, GRIND_EINVAL, "dx_m = %g: must not exceed wheel_width_m = %g", c->dx_m,
                 c->wheel_width_m);
   if (c->dy_m > c->wheel_diameter_m / 4)
-    return fail(err, errsz, "dy_m = %g: must be much finer than the wheel (<= D/4 = %g)",
+    return grind_fail(err, errsz, GRIND_EINVAL, "dy_m = %g: must be much finer than the wheel (<= D/4 = %g)",
                 c->dy_m, c->wheel_diameter_m / 4);
 
   if (!(isfinite(c->max_grid_bytes) && c->max_grid_bytes >= 0))
-    return fail(err, errsz, "max_grid_bytes = %g: must be >= 0 (0: half of this machine's RAM)",
+    return grind_fail(err, errsz, GRIND_EINVAL, "max_grid_bytes = %g: must be >= 0 (0: half of this machine's RAM)",
                 c->max_grid_bytes);
   double nx = round(c->workpiece_width_m / c->dx_m), ny = round(c->workpiece_length_m / c->dy_m);
   if (!(nx >= 1 && ny >= 2) || nx > 1e9 || ny > 2e9)
-    return fail(err, errsz, "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g): allowed are "
+    return grind_fail(err, errsz, GRIND_EINVAL, "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g): allowed are "
                 "1 to 1e9 columns and 2 to 2e9 rows", nx, ny, c->dx_m, c->dy_m);
   double cap = c->max_grid_bytes > 0 ? c->max_grid_bytes : 0.5 * physical_memory_bytes();
   double bytes = nx * ny * sizeof(float);
   if (bytes > cap) {
-    fail(err, errsz,
+    grind_fail(err, errsz, GRIND_ENOMEM,
          "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g) needs %.3g bytes; allowed: at "
          "most max_grid_bytes = %.3g bytes%s", nx, ny, c->dx_m, c->dy_m, bytes, cap,
          c->max_grid_bytes > 0 ? "" : " (0: half of this machine's RAM)");
@@ -122,14 +122,14 @@ int grind_model_make(const grind_config* c, grind_model* m, char* err, size_t er
   }
   if (fabs(nx * c->dx_m - c->workpiece_width_m) > 1e-9 * c->workpiece_width_m + 1e-12 ||
       fabs(ny * c->dy_m - c->workpiece_length_m) > 1e-9 * c->workpiece_length_m + 1e-12)
-    return fail(err, errsz,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "workpiece %g x %g m is not a whole number of cells dx_m = %g, dy_m = %g",
                 c->workpiece_width_m, c->workpiece_length_m, c->dx_m, c->dy_m);
   /* The wheel covers whole columns: a width that is not a multiple of dx would be rounded
    * to one, changing the force by up to dx/b and breaking mesh independence. */
   double cols = c->wheel_width_m / c->dx_m;
   if (fabs(cols - round(cols)) > 1e-6 * cols)
-    return fail(err, errsz,
+    return grind_fail(err, errsz, GRIND_EINVAL,
                 "dx_m = %g does not divide wheel_width_m = %g into whole columns (%.4g); "
                 "allowed are dx_m = wheel_width_m / N for a whole N", c->dx_m,
                 c->wheel_width_m, cols);
