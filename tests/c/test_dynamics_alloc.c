@@ -25,38 +25,7 @@
 
 #include "grind/dynamics.h"
 
-extern void* __libc_malloc(size_t size);
-extern void* __libc_calloc(size_t n, size_t size);
-extern void* __libc_realloc(void* p, size_t size);
-extern void* __libc_memalign(size_t alignment, size_t size);
-extern void __libc_free(void* p);
-
-static volatile int counting = 0;
-static volatile long alloc_calls = 0;
-
-static void count(void) {
-  if (counting) alloc_calls++;
-}
-
-void* malloc(size_t size) { count(); return __libc_malloc(size); }
-void* calloc(size_t n, size_t size) { count(); return __libc_calloc(n, size); }
-void* realloc(void* p, size_t size) { count(); return __libc_realloc(p, size); }
-void free(void* p) { count(); __libc_free(p); }
-void* aligned_alloc(size_t alignment, size_t size) {
-  count();
-  return __libc_memalign(alignment, size);
-}
-void* memalign(size_t alignment, size_t size) {
-  count();
-  return __libc_memalign(alignment, size);
-}
-int posix_memalign(void** out, size_t alignment, size_t size) {
-  count();
-  void* p = __libc_memalign(alignment, size);
-  if (!p) return ENOMEM;
-  *out = p;
-  return 0;
-}
+#include "alloc_count.h"
 
 static int failures = 0;
 #define CHECK(cond, ...)                                                       \
