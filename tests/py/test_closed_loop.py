@@ -177,3 +177,22 @@ def test_cli_summary_has_the_dynamic_keys(tmp_path):
     assert s["machine"]["static_stiffness_z_N_per_um"] == pytest.approx(30, rel=1e-6)
     for f in ("waviness.csv", "waviness.png", "surface_render.png", "forces.png"):
         assert (out / f).stat().st_size > 0
+
+
+@pytest.mark.parametrize("vw,e_um", [(5.0, 0.1), (20.0, 1.0)])
+def test_runout_on_a_rigid_machine_leaves_its_own_amplitude(vw, e_um):
+    """The wheel's lowest point traces the run-out e sin(theta); where the wave's curvature
+    e (2 pi / lambda)^2 stays well below the wheel's 1/R the surface copies it, so the
+    waviness profile is e times the Gaussian filter's transmission at lambda = Vw / f_wheel."""
+    from grindtools import outputs
+    rpm = 1322.0
+    lam = vw * 1000 / 60 / (rpm / 60)
+    assert e_um * 1e-3 * (2 * math.pi / lam) ** 2 < 0.1 / 200.0
+    res = run_sim({"runout.amplitude_um": e_um, "force.contact_stiffness_N_per_um": "inf",
+                   "programme.table_speed_m_per_min": vw, "wheel.speed_rpm": rpm,
+                   "workpiece.length_mm": 80.0, "workpiece.width_mm": B_MM})
+    w = outputs.waviness_of(res)
+    alpha = math.sqrt(math.log(2) / math.pi)
+    t_low = math.exp(-math.pi * (alpha * 0.8 / lam) ** 2)
+    t_high = 1 - math.exp(-math.pi * (alpha * 25.0 / lam) ** 2)
+    assert tone(w.profile, 0.01, lam) == pytest.approx(e_um * t_low * t_high, rel=0.02)
