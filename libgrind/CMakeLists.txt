@@ -9,6 +9,7 @@ set(GRIND_SOURCES
   src/step.c
   src/programme.c
   src/loop.c
+  src/identify.c
   # machine dynamics (see the block "Machine dynamics" below)
   src/dynamics.c
   src/dynamics_sundials.c

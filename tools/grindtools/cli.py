@@ -124,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
     sub = ap.add_subparsers(dest="command", required=True)
     _sim_parser(sub)
+    from . import identify
+    identify.register(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)
