@@ -4,3 +4,4 @@
 include(${CMAKE_CURRENT_SOURCE_DIR}/process.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/dynamics.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/identify.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/daemons.cmake OPTIONAL)

@@ -126,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     _sim_parser(sub)
     from . import identify
     identify.register(sub)
+    from . import cosim
+    cosim.register(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,114 @@
+/*
+ * gd_common.h -- what both co-simulation daemons share: the run configuration file,
+ * signals through a self-pipe, systemd notification, clocks and the status counters.
+ *
+ * The daemons are thin: every number comes from libgrind.  What lives here is the
+ * plumbing a real daemon needs and that must be the same in both (so that a run
+ * configuration means the same thing to each, and a status message counts the same
+ * things), kept out of the two main.c files.
+ */
+#ifndef GD_COMMON_H
+#define GD_COMMON_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#include <lcm/lcm.h>
+
+#include "grind/dynamics.h"
+#include "grind/grind.h"
+#include "grind/loop.h"
+
+#define GD_CH_AXIS "GRIND_AXIS_STATE"
+#define GD_CH_FORCE "GRIND_PROCESS_FORCE"
+#define GD_CH_STATUS "GRIND_STATUS"
+#define GD_CH_CONTROL "GRIND_RUN_CONTROL"
+#define GD_CH_SURFACE "GRIND_SURFACE"
+#define GD_DEFAULT_URL "udpm://239.255.76.67:7667?ttl=0"
+
+/* ---- run configuration file --------------------------------------------------------
+ * Text, one "key = value" a line, '#' comments; the Python front end writes it from the
+ * validated TOML (grindtools/cosim.py).  Doubles are C99 hexadecimal floats (Python's
+ * float.hex()), so that every value arrives bit for bit; decimal is accepted too.  Keys
+ * may repeat (pass, mode, effect): they are kept in file order. */
+typedef struct gd_kv {
+  char* key;
+  char* value;
+  int line;
+} gd_kv;
+
+typedef struct gd_conf {
+  char path[512];
+  gd_kv* kv;
+  int n;
+  char* text;          /* the file's bytes (keys and values point into it) */
+  uint64_t hash;       /* FNV-1a of the file's bytes: run_control_t.config_hash */
+} gd_conf;
+
+/* Reads path into c; -1 with a message in err (naming the file and line). */
+int gd_conf_read(gd_conf* c, const char* path, char* err, size_t errsz);
+void gd_conf_free(gd_conf* c);
+/* The value of the first key (NULL if absent); the i-th occurrence with _nth. */
+const char* gd_conf_get(const gd_conf* c, const char* key);
+const gd_kv* gd_conf_nth(const gd_conf* c, const char* key, int i);
+int gd_conf_count(const gd_conf* c, const char* key);
+/* Parses n finite doubles from s; -1 when s holds fewer, more, or non-finite ones. */
+int gd_parse_doubles(const char* s, double* v, int n);
+/* Parses up to max doubles (any finite value); returns how many, -1 on a bad token. */
+int gd_parse_double_list(const char* s, double* v, int max);
+
+/* The libgrind configuration (cfg.* keys; others keep grind_config_default) and its model. */
+int gd_conf_model(const gd_conf* c, grind_model* m, char* err, size_t errsz);
+
+/* The programme: "pass = x_m z_m table_speed_m_per_s omega_rad_per_s direction" lines. */
+int gd_conf_passes(const gd_conf* c, grind_pass** passes, int* npasses, char* err,
+                   size_t errsz);
+
+/* The structure (machine.* keys, NULL *dyn when rigid), the effects (effect = ...) and the
+ * loop's divergence limit, set up as sim.py does (same order, same values). */
+typedef struct gd_machine {
+  grind_dyn* dyn;
+  grind_unbalance unbalance[GRIND_LOOP_MAX_EFFECTS];
+  grind_runout runout[GRIND_LOOP_MAX_EFFECTS];
+  double diverge_limit_m;
+} gd_machine;
+int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, grind_loop* L,
+                    grind_state* s, char* err, size_t errsz);
+
+/* ---- signals, clocks, systemd ------------------------------------------------------ */
+
+/* Installs SIGINT/SIGTERM handlers writing to a self-pipe; returns its read end (-1 on
+ * failure).  SIGPIPE is ignored. */
+int gd_signals_install(void);
+/* 1 once SIGINT or SIGTERM arrived (drains the pipe). */
+int gd_signal_pending(int fd);
+
+int64_t gd_utime(void);           /* CLOCK_REALTIME, microseconds (utime fields) */
+double gd_mono_s(void);           /* CLOCK_MONOTONIC, seconds */
+
+/* READY=1 / WATCHDOG=1 / STATUS=... through libsystemd when NOTIFY_SOCKET is set; a no-op
+ * otherwise (and when built without libsystemd). */
+void gd_notify(const char* state);
+/* Whether systemd asked for a watchdog, and its period in seconds (0 if not). */
+double gd_watchdog_s(void);
+
+/* ---- status ------------------------------------------------------------------------ */
+
+typedef struct gd_counters {
+  int64_t rx_ok, rx_bad_decode, rx_bad_value, rx_bad_step, rx_duplicate;
+  int64_t tx_retransmit, deadline_misses, late, lost, process_warnings;
+} gd_counters;
+
+/* Publishes a daemon_status_t on GRIND_STATUS. */
+void gd_publish_status(lcm_t* lcm, const char* name, int state, int64_t step,
+                       const gd_counters* k, const char* message);
+/* Writes the same as JSON to path (atomically: path.tmp then rename); extra is a JSON
+ * fragment of further members ("" for none). */
+int gd_write_status_json(const char* path, const char* name, int state, int64_t step,
+                         const gd_counters* k, const char* message, const char* extra);
+
+/* 1 if every one of the n doubles is finite. */
+int gd_all_finite(const double* v, int n);
+
+#endif /* GD_COMMON_H */

@@ -1,0 +1,379 @@
+/*
+ * grind-dynamicsd -- the machine-dynamics daemon: structure, effects and the programme.
+ *
+ * It follows the built-in pass programme of the run configuration (the CNC arrives with
+ * the CAN issue): for each stroke and step it takes the commanded pose (grind_pass_pose),
+ * runs grind_loop_begin (effects' pose hooks, the structure's free response and known
+ * feedthrough, the implicit compliance), sends the result to grind-processd as an
+ * axis_state_t, waits for that step's process_force_t and runs grind_loop_end with the
+ * raw force.  These are the calls grind_loop_run_pass makes in one process, with the same
+ * numbers in the same order (doubles travel bit-exact), so a lockstep run reproduces the
+ * offline simulator bit for bit.
+ *
+ * Lockstep and lost datagrams: LCM is UDP; if the answer does not come within
+ * --retransmit-ms the same axis state is sent again (the process daemon answers a repeat
+ * from its stored output without stepping twice).  No answer within --peer-timeout-s:
+ * the peer is taken as dead, the run ends in the safe state (feed hold, wheel retract,
+ * announced on GRIND_AXIS_STATE) with exit status 3.
+ *
+ * Records: one row of GRIND_REC_NCOLS doubles per step (as grind_loop_run_pass writes
+ * them) to --record FILE, buffered.  At the end: a run_control_t STOP (so that the
+ * process daemon writes its surface and exits), the final status (--status-out).
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/select.h>
+#include <unistd.h>
+
+#include "gd_common.h"
+#include "grindmsg_axis_state_t.h"
+#include "grindmsg_daemon_status_t.h"
+#include "grindmsg_process_force_t.h"
+#include "grindmsg_run_control_t.h"
+
+#define NAME "grind-dynamicsd"
+#define MAX_ABS_FORCE_N 1e7
+
+typedef struct dynd {
+  lcm_t* lcm;
+  int sigfd;
+  grind_model model;
+  grind_loop loop;
+  gd_machine mach;
+  uint64_t config_hash;
+
+  int64_t step;                 /* the step waiting for its force */
+  int have_force;
+  grindmsg_process_force_t force;
+  int peer_seen;                /* a grind-processd status arrived */
+  int interrupted;
+
+  int state_code;
+  gd_counters k;
+  char message[240];
+  double status_period, next_status;
+} dynd;
+
+static int force_valid(const grindmsg_process_force_t* f) {
+  if (!gd_all_finite(f->out, 9) || !gd_all_finite(f->raw, 9) || !isfinite(f->removed_m3))
+    return -1;
+  for (int i = 0; i < 9; i++)
+    if (fabs(f->out[i]) > MAX_ABS_FORCE_N || fabs(f->raw[i]) > MAX_ABS_FORCE_N) return -1;
+  if (f->out[8] < 0 || f->raw[8] < 0 || f->raw[0] < 0 || f->pass_index < 0) return -1;
+  return 0;
+}
+
+static void on_force(const lcm_recv_buf_t* rb, const char* ch, void* user) {
+  dynd* d = user;
+  grindmsg_process_force_t f;
+  int n = grindmsg_process_force_t_decode(rb->data, 0, (int)rb->data_size, &f);
+  if (n < 0 || (uint32_t)n != rb->data_size) {
+    d->k.rx_bad_decode++;
+    return;
+  }
+  if (force_valid(&f) < 0) {
+    d->k.rx_bad_value++;
+    return;
+  }
+  if (f.step != d->step || d->have_force) {
+    if (f.step < d->step || (f.step == d->step && d->have_force)) d->k.rx_duplicate++;
+    else d->k.rx_bad_step++;
+    return;
+  }
+  d->k.rx_ok++;
+  d->force = f;
+  d->have_force = 1;
+}
+
+static void on_status(const lcm_recv_buf_t* rb, const char* ch, void* user) {
+  dynd* d = user;
+  grindmsg_daemon_status_t s;
+  int n = grindmsg_daemon_status_t_decode(rb->data, 0, (int)rb->data_size, &s);
+  if (n < 0 || (uint32_t)n != rb->data_size) {
+    d->k.rx_bad_decode++;
+    return;
+  }
+  s.name[sizeof s.name - 1] = 0;
+  if (!strcmp((const char*)s.name, "grind-processd") &&
+      s.state >= GRINDMSG_DAEMON_STATUS_T_STATE_READY)
+    d->peer_seen = 1;
+}
+
+static void on_control(const lcm_recv_buf_t* rb, const char* ch, void* user) {
+  dynd* d = user;
+  grindmsg_run_control_t c;
+  int n = grindmsg_run_control_t_decode(rb->data, 0, (int)rb->data_size, &c);
+  if (n < 0 || (uint32_t)n != rb->data_size) d->k.rx_bad_decode++;
+  /* Our own STOP comes back through the loopback; others are not acted on. */
+}
+
+static void status_if_due(dynd* d) {
+  double now = gd_mono_s();
+  if (now < d->next_status) return;
+  gd_publish_status(d->lcm, NAME, d->state_code, d->step - 1, &d->k, d->message);
+  gd_notify("WATCHDOG=1");
+  d->next_status = now + d->status_period;
+}
+
+/* Waits up to timeout_s for LCM traffic or a signal; handles one message.  Returns -1 on
+ * a signal. */
+static int pump(dynd* d, double timeout_s) {
+  int lfd = lcm_get_fileno(d->lcm);
+  struct timeval tv = {(time_t)timeout_s,
+                       (suseconds_t)((timeout_s - (double)(time_t)timeout_s) * 1e6)};
+  fd_set fds;
+  FD_ZERO(&fds);
+  FD_SET(lfd, &fds);
+  FD_SET(d->sigfd, &fds);
+  int r = select((lfd > d->sigfd ? lfd : d->sigfd) + 1, &fds, NULL, NULL, &tv);
+  if (r > 0 && FD_ISSET(d->sigfd, &fds) && gd_signal_pending(d->sigfd)) {
+    d->interrupted = 1;
+    return -1;
+  }
+  if (r > 0 && FD_ISSET(lfd, &fds)) lcm_handle(d->lcm);
+  return 0;
+}
+
+static void safe_stop(dynd* d, const grind_pass* pass, int pass_index) {
+  /* Feed hold and wheel retract: the last commanded X, Y, the wheel raised clear of the
+   * workpiece's top face, flagged so that the process does not cut. */
+  grindmsg_axis_state_t a;
+  memset(&a, 0, sizeof a);
+  a.utime = gd_utime();
+  a.step = d->step;
+  a.pass_index = pass_index;
+  a.flags = GRINDMSG_AXIS_STATE_T_FLAG_HOLD | GRINDMSG_AXIS_STATE_T_FLAG_RETRACT;
+  a.x_m = pass->x_m;
+  a.y_m = d->loop.out.pose.y_m;
+  a.z_m = 0.005; /* 5 mm above the original top face */
+  a.omega_rad_per_s = pass->omega_rad_per_s;
+  a.datum_z_m = pass->z_m;
+  if (!isfinite(a.y_m)) a.y_m = 0;
+  grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
+  d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP;
+}
+
+static void usage(FILE* f) {
+  fprintf(f,
+          "usage: " NAME " --config FILE [options]\n"
+          "The machine-dynamics daemon of the libgrind co-simulation (lockstep).\n"
+          "  -c, --config FILE        run configuration (key = value; see docs/cosim.md)\n"
+          "  -u, --lcm-url URL        LCM URL (default " GD_DEFAULT_URL ")\n"
+          "  -o, --record FILE        per-step records, GRIND_REC_NCOLS float64 a row\n"
+          "  -S, --status-out FILE    final status report, JSON\n"
+          "  -r, --status-hz HZ       status/heartbeat rate (default 10)\n"
+          "  -t, --retransmit-ms MS   re-send a step's axis state after MS (default 50)\n"
+          "  -T, --peer-timeout-s S   no answer for S seconds: peer dead, safe stop (default 5)\n"
+          "  -w, --wait-peer-s S      wait up to S seconds for grind-processd (default 10)\n"
+          "  -h, --help\n");
+}
+
+int main(int argc, char** argv) {
+  const char *conf_path = NULL, *url = GD_DEFAULT_URL, *record = NULL, *status_out = NULL;
+  double status_hz = 10, retransmit_ms = 50, peer_timeout_s = 5, wait_peer_s = 10;
+  static const struct option opts[] = {
+      {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
+      {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
+      {"status-hz", required_argument, 0, 'r'},     {"retransmit-ms", required_argument, 0, 't'},
+      {"peer-timeout-s", required_argument, 0, 'T'}, {"wait-peer-s", required_argument, 0, 'w'},
+      {"help", no_argument, 0, 'h'},                {0, 0, 0, 0}};
+  int o;
+  while ((o = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:h", opts, NULL)) != -1) {
+    switch (o) {
+      case 'c': conf_path = optarg; break;
+      case 'u': url = optarg; break;
+      case 'o': record = optarg; break;
+      case 'S': status_out = optarg; break;
+      case 'r': status_hz = atof(optarg); break;
+      case 't': retransmit_ms = atof(optarg); break;
+      case 'T': peer_timeout_s = atof(optarg); break;
+      case 'w': wait_peer_s = atof(optarg); break;
+      case 'h': usage(stdout); return 0;
+      default: usage(stderr); return 2;
+    }
+  }
+  if (!conf_path || !(status_hz > 0 && status_hz <= 1000) || !(retransmit_ms > 0) ||
+      !(peer_timeout_s > 0) || !(wait_peer_s >= 0)) {
+    usage(stderr);
+    return 2;
+  }
+  static dynd d;
+  static grind_state no_process; /* the loop borrows a process state it never touches
+                                  * in begin/end; the process lives in grind-processd */
+  char err[600];
+  gd_conf conf;
+  grind_pass* passes = NULL;
+  int npasses = 0;
+  if (gd_conf_read(&conf, conf_path, err, sizeof err) < 0 ||
+      gd_conf_model(&conf, &d.model, err, sizeof err) < 0 ||
+      gd_conf_passes(&conf, &passes, &npasses, err, sizeof err) < 0 ||
+      gd_conf_machine(&conf, &d.model, &d.mach, &d.loop, &no_process, err, sizeof err) < 0) {
+    fprintf(stderr, NAME ": error: %s\n", err);
+    return 2;
+  }
+  d.config_hash = conf.hash;
+  gd_conf_free(&conf);
+  FILE* rec = NULL;
+  if (record && !(rec = fopen(record, "wb"))) {
+    fprintf(stderr, NAME ": error: cannot write %s: %s\n", record, strerror(errno));
+    return 2;
+  }
+  if (rec) setvbuf(rec, NULL, _IOFBF, 1 << 20);
+  d.sigfd = gd_signals_install();
+  d.lcm = lcm_create(url);
+  if (!d.lcm || d.sigfd < 0) {
+    fprintf(stderr, NAME ": error: cannot open LCM at %s\n", url);
+    return 3;
+  }
+  lcm_subscribe(d.lcm, GD_CH_FORCE, on_force, &d);
+  lcm_subscribe(d.lcm, GD_CH_STATUS, on_status, &d);
+  lcm_subscribe(d.lcm, GD_CH_CONTROL, on_control, &d);
+  d.status_period = 1.0 / status_hz;
+  d.next_status = gd_mono_s();
+  d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_READY;
+  gd_notify("READY=1");
+
+  int rc = 0;
+  double t_wait = gd_mono_s();
+  while (!d.peer_seen && !d.interrupted) {
+    status_if_due(&d);
+    if (pump(&d, 0.02) < 0) break;
+    if (gd_mono_s() - t_wait > wait_peer_s) {
+      snprintf(d.message, sizeof d.message, "no grind-processd status within %g s", wait_peer_s);
+      d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_ERROR;
+      rc = 3;
+      break;
+    }
+  }
+  if (d.peer_seen) d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_RUNNING;
+
+  const grind_model* m = &d.model;
+  double t0 = 0;
+  double row[GRIND_REC_NCOLS];
+  int ip = 0;
+  for (ip = 0; ip < npasses && d.peer_seen && rc == 0 && !d.interrupted; ip++) {
+    const grind_pass* pass = &passes[ip];
+    int64_t n = grind_pass_steps(m, pass);
+    for (int64_t k = 0; k < n; k++) {
+      grind_pose cmd, p;
+      double c;
+      grind_pass_pose(m, pass, k, &cmd);
+      double angle = d.loop.wheel_angle_rad;
+      grind_loop_begin(&d.loop, &cmd, &p, &c);
+      grindmsg_axis_state_t a = {0};
+      a.step = d.step;
+      a.pass_index = ip;
+      a.datum_z_m = pass->z_m;
+      a.x_m = p.x_m;
+      a.y_m = p.y_m;
+      a.z_m = p.z_m;
+      a.omega_rad_per_s = p.omega_rad_per_s;
+      a.extra_compliance_m_per_N = c;
+      a.wheel_angle_rad = angle;
+      a.cmd_y_m = cmd.y_m;
+      a.cmd_z_m = cmd.z_m;
+      d.have_force = 0;
+      double sent = gd_mono_s(), first = sent;
+      a.utime = gd_utime();
+      grindmsg_axis_state_t_publish(d.lcm, GD_CH_AXIS, &a);
+      while (!d.have_force) {
+        status_if_due(&d);
+        double now = gd_mono_s();
+        if (now - first > peer_timeout_s) {
+          snprintf(d.message, sizeof d.message,
+                   "no process force for step %lld within %g s: peer lost, safe stop",
+                   (long long)d.step, peer_timeout_s);
+          rc = 3;
+          break;
+        }
+        if (now - sent > 1e-3 * retransmit_ms) {
+          a.utime = gd_utime();
+          grindmsg_axis_state_t_publish(d.lcm, GD_CH_AXIS, &a);
+          d.k.tx_retransmit++;
+          sent = now;
+        }
+        if (pump(&d, 1e-3 * retransmit_ms) < 0) break;
+      }
+      if (!d.have_force) break;
+      if (d.force.status < 0) {
+        snprintf(d.message, sizeof d.message, "the process refused step %lld: %s",
+                 (long long)d.step, grind_strerror(d.force.status));
+        rc = 4;
+        break;
+      }
+      grind_output raw = {d.force.raw[0], d.force.raw[1], d.force.raw[2], d.force.raw[3],
+                          d.force.raw[4], d.force.raw[5], d.force.raw[6], d.force.raw[7],
+                          d.force.raw[8]};
+      int lrc = grind_loop_end(&d.loop, &raw);
+      if (rec) { /* the columns grind_loop_run_pass records */
+        const double* out = d.force.out;
+        row[GRIND_REC_T] = t0 + (double)k * m->cfg.dt_s;
+        row[GRIND_REC_Y] = cmd.y_m;
+        row[GRIND_REC_Z] = cmd.z_m;
+        row[GRIND_REC_FN] = out[0];
+        row[GRIND_REC_FT] = out[1];
+        row[GRIND_REC_FX] = out[2];
+        row[GRIND_REC_FY] = out[3];
+        row[GRIND_REC_FZ] = out[4];
+        row[GRIND_REC_TORQUE] = out[5];
+        row[GRIND_REC_MRR] = out[6];
+        row[GRIND_REC_CELLS] = out[8];
+        row[GRIND_REC_DEFLECTION] = out[7];
+        row[GRIND_REC_FN_RAW] = d.force.raw[0];
+        row[GRIND_REC_FT_RAW] = d.force.raw[1];
+        row[GRIND_REC_DISP_Y] = d.loop.out.disp_y_m;
+        row[GRIND_REC_DISP_Z] = d.loop.out.disp_z_m;
+        fwrite(row, sizeof row, 1, rec);
+      }
+      d.step++;
+      if (lrc < 0) {
+        snprintf(d.message, sizeof d.message, "the structure diverged at step %lld "
+                 "(machine.diverge_limit_mm): the coupling went unstable", (long long)d.step - 1);
+        rc = 4;
+        break;
+      }
+    }
+    if (rc == 0 && !d.interrupted) t0 += (double)n * m->cfg.dt_s;
+  }
+  if (rc != 0 || d.interrupted) {
+    safe_stop(&d, &passes[ip > 0 ? ip - 1 : 0], ip > 0 ? ip - 1 : 0);
+    if (rc != 0 && d.state_code != GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP)
+      d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_ERROR;
+    if (d.interrupted && rc == 0) {
+      snprintf(d.message, sizeof d.message, "interrupted at step %lld: safe stop",
+               (long long)d.step);
+      rc = 1;
+    }
+  } else {
+    d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_DONE;
+  }
+  /* End of the run: tell the process daemon to flush its surface and exit. */
+  grindmsg_run_control_t stop = {gd_utime(), d.step - 1, GRINDMSG_RUN_CONTROL_T_CMD_STOP,
+                                 (int64_t)d.config_hash};
+  grindmsg_run_control_t_publish(d.lcm, GD_CH_CONTROL, &stop);
+  gd_notify("STOPPING=1");
+  if (rec && fclose(rec) != 0) rc = rc ? rc : 1;
+  gd_publish_status(d.lcm, NAME, d.state_code, d.step - 1, &d.k, d.message);
+  if (status_out) {
+    grind_dyn_stats ds = {0};
+    if (d.mach.dyn) grind_dyn_get_stats(d.mach.dyn, &ds);
+    char extra[400];
+    snprintf(extra, sizeof extra,
+             "  \"interrupted\": %s,\n  \"steps\": %lld,\n  \"passes\": %d,\n"
+             "  \"dyn_failures\": %lld,\n  \"exit_status\": %d",
+             d.interrupted ? "true" : "false", (long long)d.step, ip, (long long)ds.failures, rc);
+    if (gd_write_status_json(status_out, NAME, d.state_code, d.step - 1, &d.k, d.message,
+                             extra) < 0 && rc == 0)
+      rc = 1;
+  }
+  if (d.message[0]) fprintf(stderr, NAME ": %s\n", d.message);
+  lcm_destroy(d.lcm);
+  grind_dyn_free(d.mach.dyn);
+  free(passes);
+  return rc;
+}

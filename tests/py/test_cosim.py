@@ -1,0 +1,148 @@
+"""The LCM co-simulation (./grind cosim, daemons/): a lockstep run of grind-processd and
+grind-dynamicsd equals the offline simulator bit for bit, its lcm-logger log reads back
+with Python's lcm.EventLog with contiguous event numbers, and both daemons survive a
+stream of random, truncated and corrupted payloads on every channel, counting the drops.
+
+Runs need root (a private network namespace per run: unshare --net, lo only) and the
+daemons built (GRIND_BUILD, else build/, else build-lcm/).  The reference simulation runs
+on the same build's libgrind.so as the daemons, in a subprocess (GRIND_LIB), so the
+comparison is of one library against itself, offline versus split over LCM."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _build() -> Path | None:
+    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
+    cands += [ROOT / "build", ROOT / "build-lcm"]
+    for b in cands:
+        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
+            return b
+    return None
+
+
+BUILD = _build()
+pytestmark = [
+    pytest.mark.skipif(BUILD is None, reason="co-simulation daemons not built"),
+    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
+                       reason="needs root and unshare for a private network namespace"),
+    pytest.mark.timeout(300),
+]
+
+MACHINE = """
+[machine]
+method = "zoh"
+[residual]
+compliance_um_per_N = [[0.010, 0.0], [0.0, 0.0083333333]]
+[[mode]]
+body = "wheel"
+frequency_hz = 85.0
+damping_ratio = 0.04
+modal_stiffness_N_per_um = 62.514
+direction_yz = [0.25, 0.97]
+[[mode]]
+body = "workpiece"
+frequency_hz = 160.0
+damping_ratio = 0.06
+modal_stiffness_N_per_um = 96.002
+direction_yz = [-0.2, 0.98]
+"""
+
+# Two strokes (two infeed levels, alternating direction: rebase, both directions), a
+# compliant two-mode machine, unbalance, run-out and an initial waviness: every path.
+OVERRIDES = {"workpiece.length_mm": 16.0, "workpiece.width_mm": 57.0,
+             "programme.passes": 2, "programme.infeed_mm": 0.01,
+             "unbalance.eccentricity_um": 80.0, "runout.amplitude_um": 2.0,
+             "workpiece.initial_waviness_um": 1.0,
+             "workpiece.initial_waviness_wavelength_mm": 4.0}
+
+SCRIPT = textwrap.dedent("""
+    import json, sys
+    from pathlib import Path
+    import numpy as np
+    from grindtools import config, cosim, sim
+    args = json.loads(sys.argv[1])
+    over = [("test", k, v) for k, v in args["overrides"].items()]
+    cfg = config.load([], over)
+    ref = sim.run(cfg, progress=False).records[:, :16]
+    facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=120,
+                      fuzz=args["fuzz"])
+    got = facts["records"]
+    same = got.shape == ref.shape and bool(np.array_equal(got.view(np.uint64), ref.view(np.uint64)))
+    ndiff = int((got.view(np.uint64) != ref.view(np.uint64)).sum()) if got.shape == ref.shape else -1
+    res = cosim.result_of(cfg, facts)
+    print(json.dumps({"same": same, "ndiff": ndiff, "steps": int(ref.shape[0]),
+                      "status": facts["status"], "report": facts["report"],
+                      "removed": res.removed_volume_m3}))
+""")
+
+
+def _run(tmp_path: Path, fuzz: int = 0) -> dict:
+    mfile = tmp_path / "machine.toml"
+    mfile.write_text(MACHINE)
+    over = dict(OVERRIDES, **{"machine.file": str(mfile)})
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
+           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
+    arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
+                      "fuzz": fuzz})
+    r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
+                       env=env, timeout=280, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
+    out = _run(tmp_path)
+    assert out["steps"] > 1000
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim"
+    for name in ("grind-processd", "grind-dynamicsd"):
+        st = out["status"][name]
+        assert st["state"] == "done", st
+        assert st["rx_bad_decode"] == st["rx_bad_value"] == st["rx_bad_step"] == 0
+    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+                                            "grind-dynamicsd": 0}
+    # The log: Python's lcm.EventLog reads it; event numbers are contiguous from 0; it
+    # holds every step's axis state and process force and both daemons' status.
+    sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
+    import lcm
+    from grindmsg import axis_state_t, daemon_status_t, process_force_t
+    log = lcm.EventLog(str(tmp_path / "work" / "cosim.lcmlog"), "r")
+    nums, force_steps, axis_steps, names = [], set(), set(), set()
+    for ev in log:
+        nums.append(ev.eventnum)
+        if ev.channel == "GRIND_PROCESS_FORCE":
+            force_steps.add(process_force_t.decode(ev.data).step)
+        elif ev.channel == "GRIND_AXIS_STATE":
+            axis_steps.add(axis_state_t.decode(ev.data).step)
+        elif ev.channel == "GRIND_STATUS":
+            raw = bytes(b & 0xFF for b in daemon_status_t.decode(ev.data).name)
+            names.add(raw.split(b"\0")[0].decode())
+    log.close()
+    assert nums == list(range(len(nums)))
+    assert force_steps == axis_steps == set(range(out["steps"]))
+    assert names == {"grind-processd", "grind-dynamicsd"}
+
+
+def test_fuzz_every_channel_daemons_survive_and_count(tmp_path):
+    out = _run(tmp_path, fuzz=1500)
+    sent = out["report"]["fuzz_sent"]
+    assert set(sent) == {"GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS",
+                         "GRIND_RUN_CONTROL", "GRIND_SURFACE"} and min(sent.values()) > 0
+    # Both daemons kept running to the end of the programme, on the right numbers.
+    assert out["report"]["exit_status"]["grind-processd"] == 0
+    assert out["report"]["exit_status"]["grind-dynamicsd"] == 0
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim under fuzzing"
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["rx_bad_decode"] > 0 and p["rx_bad_value"] > 0 and p["rx_bad_step"] > 0, p
+    assert d["rx_bad_decode"] > 0 and d["rx_bad_value"] > 0, d

@@ -1,0 +1,449 @@
+"""./grind cosim: the two-daemon co-simulation over LCM, in lockstep, confined to a private
+network namespace.
+
+The offline simulator (sim.py) runs grind_loop_begin, grind_step_compliant and
+grind_loop_end in one process.  Here grind-dynamicsd runs the two loop halves and the pass
+programme, grind-processd the process step, and the two exchange every step's pose and
+force over LCM (doubles travel bit-exact), so the force series equals `./grind sim` on
+the same configuration bit for bit.  This module:
+
+  1. resolves and checks the configuration exactly as sim.py does, then writes the run
+     configuration file both daemons read (key = value, doubles as hexadecimal floats so
+     that no value changes on the way; see docs/cosim.md);
+  2. creates a network namespace for the run (``unshare --net``) with only ``lo`` up, a
+     multicast route for 239.255.76.0/24 on it and ``?ttl=0`` in the URL, so no datagram
+     can leave the machine; inside it starts lcm-logger, grind-processd and
+     grind-dynamicsd, waits for the programme, stops everything cleanly;
+  3. writes under --out: the LCM log, forces.csv and summary.json in sim's formats, the
+     surface (surface.gsf), the daemons' status reports (status.json) and pictures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import config as cfgmod
+from . import native
+from .config import ROOT
+
+LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+MCAST_ROUTE = "239.255.76.0/24"
+LCM_LOGGER = "/usr/bin/lcm-logger"   # Debian's 1.3.1 (takes --lcm-url=)
+CHANNELS = ["GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL",
+            "GRIND_SURFACE"]
+
+
+class CosimError(RuntimeError):
+    """The co-simulation could not run or a daemon failed; the message says which."""
+
+
+def build_dir() -> Path:
+    """The build holding the daemons: $GRIND_BUILD, else build/ (./grind build)."""
+    env = os.environ.get("GRIND_BUILD")
+    return Path(env) if env else ROOT / "build"
+
+
+def daemon_paths(build: Path) -> dict[str, Path]:
+    paths = {n: build / "daemons" / n for n in ("grind-processd", "grind-dynamicsd")}
+    for n, p in paths.items():
+        if not os.access(p, os.X_OK):
+            raise CosimError(f"{p} not found: build the daemons first (./grind build; they need "
+                             "liblcm-dev)")
+    return paths
+
+
+def lcmtypes_path(build: Path) -> Path:
+    """Where the build put the generated Python package grindmsg."""
+    return build / "lcmtypes" / "python"
+
+
+# ---- the run configuration file -------------------------------------------------------
+
+def _h(v: float) -> str:
+    return float(v).hex()
+
+
+def run_config(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
+    """The daemons' configuration text for cfg, the run's SI values (with tau, ratio,
+    strokes and jobs as sim.run computes them) and the initial heights (or None)."""
+    from . import sim
+    si = cfgmod.to_si(cfg)
+    tau, ratio = 0.0, float("inf")
+    if cfg["filter"]["enabled"]:
+        tau, ratio = native.filter_tau_eq11(si["table_speed_m_per_s"], si["dy_m"],
+                                            cfg["filter"]["keep_hz"], cfg["filter"]["min_ratio"])
+    L = native.lib()
+    c = native.Config()
+    L.grind_config_default(native.C.byref(c))       # as native.Process builds it
+    for name, _ in native.Config._fields_:
+        if name in si:
+            setattr(c, name, si[name])
+    c.filter_tau_s = tau
+    model = native.Model()
+    err = native.C.create_string_buffer(512)
+    if L.grind_model_make(native.C.byref(c), native.C.byref(model), err, len(err)) != 0:
+        raise native.GrindError(err.value.decode())
+    lines = ["# libgrind co-simulation run configuration, written by grindtools.cosim from",
+             "# the validated TOML; doubles are hexadecimal floats (exact). See docs/cosim.md."]
+    for name, ctype in native.Config._fields_:
+        v = getattr(c, name)
+        lines.append(f"cfg.{name} = {v if ctype is native.C.c_int else _h(v)}")
+    strokes = sim.programme(cfg)
+    jobs = []
+    for s in strokes:
+        p = native.Pass(x_m=s.x_mm * 1e-3, z_m=-s.depth_mm * 1e-3,
+                        table_speed_m_per_s=si["table_speed_m_per_s"],
+                        omega_rad_per_s=si["omega_rad_per_s"], direction=s.direction)
+        n = int(L.grind_pass_steps(native.C.byref(model), native.C.byref(p)))
+        y0 = float(L.grind_pass_y_start(native.C.byref(model), native.C.byref(p)))
+        jobs.append((s, p, n, y0))
+        lines.append(f"pass = {_h(p.x_m)} {_h(p.z_m)} {_h(p.table_speed_m_per_s)} "
+                     f"{_h(p.omega_rad_per_s)} {p.direction}")
+    path = cfg["machine"]["file"]
+    if path:
+        from . import machine
+        mf = machine.load(path)
+        lines += [f"machine.method = {machine.METHODS[mf.method]}",
+                  f"machine.diverge_limit_m = {_h(mf.diverge_limit_m)}",
+                  "machine.D = " + " ".join(_h(x) for x in np.asarray(mf.D, float).ravel())]
+        if mf.A is None and mf.A_csr is None:
+            lines.append("machine.kind = modal")
+            for md in mf.modes:
+                res = np.asarray(md.get("residue", np.zeros((2, 2))), float).ravel()
+                kind = 1 if "residue" in md else 0
+                d = md.get("dir", (0.0, 0.0))
+                vals = [machine.BODIES[md["body"]], kind, md["f_hz"], md["zeta"],
+                        md.get("mass_kg", 0.0), d[0], d[1], *res]
+                lines.append("mode = " + " ".join(_h(x) for x in vals))
+        elif mf.A is not None:
+            n = mf.A.shape[0]
+            lines += ["machine.kind = dense", f"dense.n = {n}",
+                      "dense.A = " + " ".join(_h(x) for x in np.asarray(mf.A, float).ravel()),
+                      "dense.B = " + " ".join(_h(x) for x in np.asarray(mf.B, float).ravel()),
+                      "dense.C = " + " ".join(_h(x) for x in np.asarray(mf.Cm, float).ravel())]
+        else:
+            raise cfgmod.ConfigError(f"{path}: a sparse state-space model (A_indptr ...) is not "
+                                     "supported by the co-simulation daemons yet; use ./grind sim")
+    else:
+        lines.append("machine.kind = none")
+    ub, ro = cfg["unbalance"], cfg["runout"]          # sim.run's order: unbalance, run-out
+    if ub["eccentricity_um"] > 0:
+        lines.append(f"effect = unbalance {_h(ub['eccentricity_um'] * 1e-6)} "
+                     f"{_h(ub['wheel_mass_kg'])} {_h(math.radians(ub['phase_deg']))}")
+    if ro["amplitude_um"] > 0:
+        lines.append(f"effect = runout {_h(ro['amplitude_um'] * 1e-6)} "
+                     f"{_h(math.radians(ro['phase_deg']))}")
+    heights = None
+    amp = cfg["workpiece"]["initial_waviness_um"] * 1e-6
+    if amp != 0:                                       # sim._initial_surface, same numpy calls
+        lam = cfg["workpiece"]["initial_waviness_wavelength_mm"] * 1e-3
+        y = (np.arange(model.ny) + 0.5) * si["dy_m"]
+        profile = amp * np.sin(2 * math.pi * y / lam)
+        heights = np.ascontiguousarray(np.broadcast_to(profile, (model.nx, model.ny)),
+                                       dtype=np.float64)
+    run = {"si": si, "tau": tau, "ratio": ratio, "jobs": jobs, "nx": model.nx, "ny": model.ny}
+    return "\n".join(lines) + "\n", run, heights
+
+
+# ---- inside the namespace -------------------------------------------------------------
+
+def netns_command(argv: list[str]) -> list[str]:
+    """argv run in a fresh network namespace with only lo up and the LCM multicast route."""
+    setup = (f"ip link set lo up && ip link set lo multicast on && "
+             f"ip route add {MCAST_ROUTE} dev lo && exec \"$@\"")
+    return ["unshare", "--net", "--", "sh", "-c", setup, "sh", *argv]
+
+
+def _stop(p: subprocess.Popen, sig: int, timeout: float) -> int:
+    if p.poll() is None:
+        p.send_signal(sig)
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return p.returncode
+
+
+def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
+    """Sends count bad payloads spread over the channels: random bytes, truncated and
+    corrupted encodings, and well-formed messages with NaN or out-of-range values."""
+    sys.path.insert(0, str(lcmtypes_path(build)))
+    import lcm
+    from grindmsg import (axis_state_t, daemon_status_t, process_force_t, run_control_t,
+                          surface_snapshot_t)
+    rng = np.random.default_rng(seed)
+    lc = lcm.LCM(LCM_URL)
+    a = axis_state_t(); a.step = 10**12; a.omega_rad_per_s = 100.0
+    nan_a = axis_state_t(); nan_a.step = 0; nan_a.z_m = float("nan"); nan_a.omega_rad_per_s = 1.0
+    f = process_force_t(); f.step = 10**12
+    nan_f = process_force_t(); nan_f.raw[4] = float("inf")
+    s = daemon_status_t(); s.name = list(b"fuzz".ljust(32, b"\0")); s.state = 99
+    rc = run_control_t(); rc.command = run_control_t.CMD_STOP; rc.config_hash = 12345
+    snap = surface_snapshot_t()
+    valid = {"GRIND_AXIS_STATE": [a.encode(), nan_a.encode()],
+             "GRIND_PROCESS_FORCE": [f.encode(), nan_f.encode()],
+             "GRIND_STATUS": [s.encode()], "GRIND_RUN_CONTROL": [rc.encode()],
+             "GRIND_SURFACE": [snap.encode()]}
+    sent = {c: 0 for c in CHANNELS}
+    for i in range(count):
+        if time.monotonic() > stop_at:
+            break
+        ch = CHANNELS[i % len(CHANNELS)]
+        good = valid[ch][int(rng.integers(len(valid[ch])))]
+        kind = i // len(CHANNELS) % 4
+        if kind == 0:
+            data = rng.bytes(int(rng.integers(0, 400)))
+        elif kind == 1:
+            data = good[:int(rng.integers(0, len(good)))]          # truncated
+        elif kind == 2:
+            b = bytearray(good)                                     # one byte flipped
+            j = int(rng.integers(len(b)))
+            b[j] ^= 0xFF
+            data = bytes(b)
+        else:
+            data = good                                             # decodes; bad values
+        lc.publish(ch, data)
+        sent[ch] += 1
+        time.sleep(0.0005)
+    return sent
+
+
+def inside(work: Path, build: Path, timeout_s: float, fuzz: int) -> int:
+    """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json."""
+    d = daemon_paths(build)
+    log = work / "cosim.lcmlog"
+    env = dict(os.environ)
+    env.pop("NOTIFY_SOCKET", None)
+    procs: dict[str, subprocess.Popen] = {}
+    t0 = time.monotonic()
+    report: dict = {"lcm_url": LCM_URL, "namespace": "private (unshare --net), lo only"}
+    try:
+        with open(work / "lcm-logger.txt", "w") as lo:
+            procs["lcm-logger"] = subprocess.Popen(
+                [LCM_LOGGER, f"--lcm-url={LCM_URL}", "--quiet", str(log)], stdout=lo,
+                stderr=subprocess.STDOUT, env=env)
+        while not log.exists() and time.monotonic() - t0 < 5:
+            time.sleep(0.01)
+        time.sleep(0.2)   # the logger subscribes after opening its file
+        with open(work / "processd.txt", "w") as po:
+            procs["grind-processd"] = subprocess.Popen(
+                [str(d["grind-processd"]), "--config", str(work / "run.conf"),
+                 "--lcm-url", LCM_URL, "--surface-out", str(work / "surface.f64"),
+                 "--status-out", str(work / "processd.json")], stdout=po,
+                stderr=subprocess.STDOUT, env=env)
+        with open(work / "dynamicsd.txt", "w") as do:
+            procs["grind-dynamicsd"] = subprocess.Popen(
+                [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
+                 "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
+                 "--status-out", str(work / "dynamicsd.json")], stdout=do,
+                stderr=subprocess.STDOUT, env=env)
+        if fuzz:
+            report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
+        dyn = procs["grind-dynamicsd"]
+        try:
+            dyn.wait(max(1.0, timeout_s - (time.monotonic() - t0)))
+        except subprocess.TimeoutExpired:
+            report["timeout"] = True
+            _stop(dyn, signal.SIGTERM, 10)
+        try:   # the dynamics daemon's STOP ends the process daemon; SIGTERM if it was lost
+            procs["grind-processd"].wait(3)
+        except subprocess.TimeoutExpired:
+            _stop(procs["grind-processd"], signal.SIGTERM, 10)
+        time.sleep(0.2)   # let the logger take the last datagrams
+    finally:
+        for name in ("grind-dynamicsd", "grind-processd", "lcm-logger"):
+            if name in procs:
+                _stop(procs[name], signal.SIGTERM if name != "lcm-logger" else signal.SIGINT, 10)
+    report["exit_status"] = {n: p.returncode for n, p in procs.items()}
+    report["wall_s"] = time.monotonic() - t0
+    (work / "run.json").write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+# ---- outside: run and write -----------------------------------------------------------
+
+def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: float = 600,
+        fuzz: int = 0) -> dict:
+    """Runs the co-simulation of cfg with its files in work; returns the run's facts:
+    records (rows of native.REC_COLS), heights, daemon statuses, the run report."""
+    build = build or build_dir()
+    daemon_paths(build)
+    if os.geteuid() != 0:
+        raise CosimError("./grind cosim creates a private network namespace (unshare --net) "
+                         "and needs root")
+    text, info, heights = run_config(cfg)
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "run.conf").write_text(text)
+    if heights is not None:
+        heights.tofile(work / "initial_heights.f64")
+        with (work / "run.conf").open("a") as f:
+            f.write(f"initial_heights = {work / 'initial_heights.f64'}\n")
+    argv = [sys.executable, "-m", "grindtools.cosim", "--inside", str(work),
+            "--build", str(build), "--timeout-s", str(timeout_s), "--fuzz", str(fuzz)]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    t0 = time.perf_counter()
+    r = subprocess.run(netns_command(argv), env=env, capture_output=True, text=True,
+                       timeout=timeout_s + 60)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0 or not (work / "run.json").exists():
+        raise CosimError(f"the namespace runner failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
+    report = json.loads((work / "run.json").read_text())
+    status = {}
+    for n, f in (("grind-processd", "processd.json"), ("grind-dynamicsd", "dynamicsd.json")):
+        p = work / f
+        status[n] = json.loads(p.read_text()) if p.exists() else None
+    rc = report["exit_status"]
+    if rc.get("grind-dynamicsd") != 0 or rc.get("grind-processd") != 0:
+        logs = "; ".join(f"{n}: {(work / t).read_text().strip()[-500:]}"
+                         for n, t in (("processd", "processd.txt"), ("dynamicsd", "dynamicsd.txt"))
+                         if (work / t).exists())
+        raise CosimError(f"a daemon failed: exit status {rc}; {logs}")
+    rec = np.fromfile(work / "records.f64", dtype=np.float64).reshape(-1, len(native.REC_COLS))
+    h = np.fromfile(work / "surface.f64", dtype=np.float64).reshape(info["nx"], info["ny"])
+    return {"records": rec, "heights": h, "status": status, "report": report, "info": info,
+            "wall_s": wall}
+
+
+def result_of(cfg: cfgmod.Config, facts: dict):
+    """A sim.Result built from the co-simulation's records, with sim.run's per-pass
+    post-processing (steady windows, means, the 40 Hz view); the per-pass surface profile
+    and actual infeed need snapshots the daemons do not keep yet (None)."""
+    from scipy.signal import lfilter
+    from . import sim
+    info, rec_all = facts["info"], facts["records"]
+    si, tau = info["si"], info["tau"]
+    alpha = -math.expm1(-2 * math.pi * cfg["view"]["lowpass_hz"] * si["dt_s"])
+    zi = {"fn_raw_N": np.zeros(1), "ft_raw_N": np.zeros(1)}
+    every = cfg["output"]["record_every"]
+    blocks, results, t, k = [], [], 0.0, 0
+    if len(rec_all) != sum(n for _, _, n, _ in info["jobs"]):
+        raise CosimError(f"the dynamics daemon recorded {len(rec_all)} steps, the programme "
+                         f"has {sum(n for _, _, n, _ in info['jobs'])}")
+    for s, p, n, y0 in info["jobs"]:
+        rec_pass = rec_all[k:k + n]
+        k += n
+        win = sim.steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
+        pr = sim.PassResult(s, t, n, win)
+        if win[1] > win[0]:
+            seg = rec_pass[win[0]:win[1]]
+            for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
+                         "fn_raw_N", "ft_raw_N", "contact_deflection_m", "disp_z_m"):
+                pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
+            pr.means["actual_infeed_m"] = float("nan")   # needs per-stroke surfaces: not kept
+        results.append(pr)
+        views = []
+        for name in ("fn_raw_N", "ft_raw_N"):
+            v, zi[name] = lfilter([alpha], [1.0, alpha - 1.0],
+                                  rec_pass[:, native.REC_COLS.index(name)], zi=zi[name])
+            views.append(v)
+        blocks.append(np.column_stack([rec_pass, np.full(n, s.index), *views])[::every])
+        t += n * si["dt_s"]
+    st = facts["status"]["grind-processd"]
+    res = sim.Result(cfg, si, tau, info["ratio"], np.vstack(blocks), results, facts["heights"],
+                     st["removed_volume_m3"], list(st["warnings"]))
+    res.structure = sim._structure(cfg, si)
+    return res
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from .cli import FLAGS
+    p = sub.add_parser(
+        "cosim", help="co-simulate over LCM: grind-processd + grind-dynamicsd in lockstep",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(
+            "Run the programme as a co-simulation of the two daemons (docs/cosim.md), in\n"
+            "lockstep: every step waits for the peer's message of that step, so the forces\n"
+            "equal ./grind sim on the same configuration bit for bit.  Everything runs in a\n"
+            "private network namespace (lo only, multicast route, ttl=0; needs root), with\n"
+            "lcm-logger recording every channel.  Writes to DIR:\n"
+            "  cosim.lcmlog       the LCM log (lcm-logplayer, Python lcm.EventLog)\n"
+            "  forces.csv, summary.json, surface.gsf, *.png   as ./grind sim\n"
+            "  status.json        the daemons' final status (counters, exit status)\n"
+            "  run.conf           the run configuration the daemons read\n"
+            "Configuration: params/default.toml, then each --config FILE, then flags."))
+    p.add_argument("--config", action="append", default=[], metavar="FILE",
+                   help="TOML file overriding the defaults (repeatable; later ones win)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override any key, e.g. --set force.mu=1.9")
+    for flag, key in FLAGS.items():
+        p.add_argument(flag, dest=key, metavar="VALUE", help=f"sets {key}")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--timeout-s", type=float, default=3600,
+                   help="stop the daemons after this many seconds (default 3600)")
+    p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    p.set_defaults(func=cmd_cosim)
+
+
+def cmd_cosim(args: argparse.Namespace) -> int:
+    from . import outputs, plots
+    from .cli import overrides_from
+    cfg = cfgmod.load(args.config, overrides_from(args))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise cfgmod.ConfigError(f"--out {out}: exists and is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{out.name}.cosim-", dir=out.parent))
+    try:
+        facts = run(cfg, work, timeout_s=args.timeout_s)
+        res = result_of(cfg, facts)
+        summ = outputs.summary(res)
+        summ["wall_time_s"] = facts["wall_s"]
+        summ["cosim"] = {"mode": "lockstep", "lcm_url": LCM_URL,
+                         "steps_per_s": summ["steps"] / max(facts["report"]["wall_s"], 1e-9),
+                         "status": facts["status"], "run": facts["report"]}
+        dx, dy = res.si["dx_m"], res.si["dy_m"]
+
+        def write(tmp: Path) -> None:
+            outputs.write_forces_csv(tmp / "forces.csv", res.records)
+            outputs.write_json(tmp / "summary.json", summ)
+            outputs.write_json(tmp / "status.json", {"daemons": facts["status"],
+                                                     "run": facts["report"]})
+            outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, "libgrind cosim surface")
+            for f in ("cosim.lcmlog", "run.conf"):
+                shutil.copy2(work / f, tmp / f)
+            if not args.no_pictures:
+                plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
+                                  "ground surface (height relative to the original top face)")
+                plots.forces_png(tmp / "forces.png", res.records,
+                                 "process-frame forces (normal Fn, tangential Ft), co-simulation",
+                                 cfg["view"]["lowpass_hz"])
+        outputs.staged(out, write)
+    except CosimError as e:
+        print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
+        return 1
+    shutil.rmtree(work, ignore_errors=True)
+    if not args.quiet:
+        fmt = lambda v, f: "n/a" if v is None else format(v, f)
+        print(f"cosim: {summ['steps']} lockstep steps in {facts['report']['wall_s']:.2f} s "
+              f"({summ['cosim']['steps_per_s']:.0f} steps/s); Fn = {fmt(summ['fn_mean_N'], '.2f')} N, "
+              f"Ft = {fmt(summ['ft_mean_N'], '.2f')} N -> {out}/")
+    return 0
+
+
+def _main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="grindtools.cosim")
+    ap.add_argument("--inside", type=Path, required=True)
+    ap.add_argument("--build", type=Path, required=True)
+    ap.add_argument("--timeout-s", type=float, default=600)
+    ap.add_argument("--fuzz", type=int, default=0)
+    a = ap.parse_args(argv)
+    return inside(a.inside, a.build, a.timeout_s, a.fuzz)
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))
