@@ -130,7 +130,13 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
             names.add(raw.split(b"\0")[0].decode())
     log.close()
     assert nums == list(range(len(nums)))
-    assert force_steps == axis_steps == set(range(out["steps"]))
+    # UDP multicast may drop a datagram on its way to the logger when the machine is busy
+    # (the daemons' own lockstep protocol re-sends, the logger cannot ask): the log must
+    # hold nothing but real steps and all but a few of them (docs/cosim.md).
+    every = set(range(out["steps"]))
+    assert force_steps <= every and axis_steps <= every
+    assert len(force_steps) >= 0.99 * len(every) and len(axis_steps) >= 0.99 * len(every), (
+        len(every) - len(force_steps), len(every) - len(axis_steps))
     assert names == {"grind-processd", "grind-dynamicsd"}
 
 

@@ -38,7 +38,7 @@ from . import config as cfgmod
 from . import native
 from .config import ROOT
 
-LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+LCM_URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
 MCAST_ROUTE = "239.255.76.0/24"
 LCM_LOGGER = "/usr/bin/lcm-logger"   # Debian's 1.3.1 (takes --lcm-url=)
 CHANNELS = ["GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL",
@@ -322,38 +322,22 @@ def result_of(cfg: cfgmod.Config, facts: dict):
     """A sim.Result built from the co-simulation's records, with sim.run's per-pass
     post-processing (steady windows, means, the 40 Hz view); the per-pass surface profile
     and actual infeed need snapshots the daemons do not keep yet (None)."""
-    from scipy.signal import lfilter
     from . import sim
     info, rec_all = facts["info"], facts["records"]
     si, tau = info["si"], info["tau"]
-    alpha = -math.expm1(-2 * math.pi * cfg["view"]["lowpass_hz"] * si["dt_s"])
-    zi = {"fn_raw_N": np.zeros(1), "ft_raw_N": np.zeros(1)}
-    every = cfg["output"]["record_every"]
-    blocks, results, t, k = [], [], 0.0, 0
+    recorder = sim.Recorder(cfg, si, tau)
+    t, k = 0.0, 0
     if len(rec_all) != sum(n for _, _, n, _ in info["jobs"]):
         raise CosimError(f"the dynamics daemon recorded {len(rec_all)} steps, the programme "
                          f"has {sum(n for _, _, n, _ in info['jobs'])}")
     for s, p, n, y0 in info["jobs"]:
-        rec_pass = rec_all[k:k + n]
-        k += n
-        win = sim.steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
-        pr = sim.PassResult(s, t, n, win)
-        if win[1] > win[0]:
-            seg = rec_pass[win[0]:win[1]]
-            for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
-                         "fn_raw_N", "ft_raw_N", "contact_deflection_m", "disp_z_m"):
-                pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
+        pr = recorder.add(s, y0, t, rec_all[k:k + n])
+        if pr.window[1] > pr.window[0]:
             pr.means["actual_infeed_m"] = float("nan")   # needs per-stroke surfaces: not kept
-        results.append(pr)
-        views = []
-        for name in ("fn_raw_N", "ft_raw_N"):
-            v, zi[name] = lfilter([alpha], [1.0, alpha - 1.0],
-                                  rec_pass[:, native.REC_COLS.index(name)], zi=zi[name])
-            views.append(v)
-        blocks.append(np.column_stack([rec_pass, np.full(n, s.index), *views])[::every])
+        k += n
         t += n * si["dt_s"]
     st = facts["status"]["grind-processd"]
-    res = sim.Result(cfg, si, tau, info["ratio"], np.vstack(blocks), results, facts["heights"],
+    res = sim.Result(cfg, si, tau, info["ratio"], recorder.records(), recorder.passes, facts["heights"],
                      st["removed_volume_m3"], list(st["warnings"]))
     res.structure = sim._structure(cfg, si)
     return res

@@ -97,6 +97,45 @@ def steady_window(si: dict, stroke: Stroke, steps: int, y_start: float, tau_s: f
     return (k0, k1) if k1 > k0 else (0, 0)
 
 
+class Recorder:
+    """What every stroke's record goes through, in the offline simulator and in the
+    co-simulation alike: its steady-state window and means, the paper's §4.2 low-pass view
+    of the raw forces (first order at view.lowpass_hz, discretised exactly for a held
+    input, continuous over the programme) and the decimation for forces.csv."""
+
+    MEANS = ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s", "fn_raw_N",
+             "ft_raw_N", "contact_deflection_m", "disp_z_m")
+
+    def __init__(self, cfg: Config, si: dict, tau: float):
+        self.cfg, self.si, self.tau = cfg, si, tau
+        self.alpha = -math.expm1(-2 * math.pi * cfg["view"]["lowpass_hz"] * si["dt_s"])
+        self.zi = {"fn_raw_N": np.zeros(1), "ft_raw_N": np.zeros(1)}
+        self.blocks: list[np.ndarray] = []
+        self.passes: list[PassResult] = []
+
+    def add(self, s: Stroke, y0: float, t0: float, rec_pass: np.ndarray) -> PassResult:
+        from scipy.signal import lfilter
+        n = len(rec_pass)
+        win = steady_window(self.si, s, n, y0, self.tau, self.cfg["programme"]["infeed_mm"])
+        pr = PassResult(s, t0, n, win)
+        if win[1] > win[0]:
+            seg = rec_pass[win[0]:win[1]]
+            for name in self.MEANS:
+                pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
+        views = []
+        for name in ("fn_raw_N", "ft_raw_N"):
+            v, self.zi[name] = lfilter([self.alpha], [1.0, self.alpha - 1.0],
+                                       rec_pass[:, native.REC_COLS.index(name)], zi=self.zi[name])
+            views.append(v)
+        every = self.cfg["output"]["record_every"]
+        self.blocks.append(np.column_stack([rec_pass, np.full(n, s.index), *views])[::every])
+        self.passes.append(pr)
+        return pr
+
+    def records(self) -> np.ndarray:
+        return np.vstack(self.blocks)
+
+
 def _structure(cfg: Config, si: dict):
     """The machine file's structure for this run's dt, or None for a rigid machine."""
     path = cfg["machine"]["file"]
@@ -150,12 +189,7 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
         n = proc.pass_steps(p)
         jobs.append((s, p, n))
         total += n
-    every = cfg["output"]["record_every"]
-    # The paper's §4.2 view: a first-order low-pass at view.lowpass_hz of the raw forces,
-    # discretised exactly for a held input and run continuously over the programme.
-    from scipy.signal import lfilter
-    alpha = -math.expm1(-2 * math.pi * cfg["view"]["lowpass_hz"] * si["dt_s"])
-    zi = {"fn_raw_N": np.zeros(1), "ft_raw_N": np.zeros(1)}
+    recorder = Recorder(cfg, si, tau)
     show = cfg["output"]["progress"] if progress is None else progress
     bar = None
     if show and total > 200_000:
@@ -164,8 +198,6 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
                    file=sys.stderr, disable=not sys.stderr.isatty() and progress is None)
     chunk = 50_000
     t = 0.0
-    blocks = []
-    results: list[PassResult] = []
     vdt = si["table_speed_m_per_s"] * si["dt_s"]
     try:
         for s, p, n in jobs:
@@ -178,35 +210,23 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
                 if bar:
                     bar.update(k1 - k)
             y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
-            win = steady_window(si, s, n, y0, tau, cfg["programme"]["infeed_mm"])
-            pr = PassResult(s, t, n, win)
+            pr = recorder.add(s, y0, t, rec_pass)
             after = proc.heights()
             centre = int((s.x_mm * 1e-3 + 0.5 * si["wheel_width_m"]) / si["dx_m"])
             pr.profile_m = after[min(centre, proc.model.nx - 1)].copy()
+            win = pr.window
             if win[1] > win[0]:
-                seg = rec_pass[win[0]:win[1]]
-                for name in ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s",
-                             "fn_raw_N", "ft_raw_N", "contact_deflection_m", "disp_z_m"):
-                    pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
                 # Actual infeed: how far the surface under the steady part came down.
                 ya, yb = sorted((y0 + s.direction * vdt * win[0], y0 + s.direction * vdt * win[1]))
                 cols = proc.model.wheel_cols
                 pr.means["actual_infeed_m"] = (_mean_height(before, si, s, ya, yb, cols)
                                                - _mean_height(after, si, s, ya, yb, cols))
-            results.append(pr)
-            views = []
-            for name in ("fn_raw_N", "ft_raw_N"):
-                v, zi[name] = lfilter([alpha], [1.0, alpha - 1.0],
-                                      rec_pass[:, native.REC_COLS.index(name)], zi=zi[name])
-                views.append(v)
-            keep = np.column_stack([rec_pass, np.full(n, s.index), *views])[::every]
-            blocks.append(keep)
             t += n * si["dt_s"]
     finally:
         if bar:
             bar.close()
     st = proc.state
-    res = Result(cfg, si, tau, ratio, np.vstack(blocks), results, proc.heights(),
+    res = Result(cfg, si, tau, ratio, recorder.records(), recorder.passes, proc.heights(),
                  proc.removed_volume_m3(), list(st.warnings))
     res.structure = structure
     return res
