@@ -20,28 +20,7 @@
 
 /* ---- harness ---------------------------------------------------------------------- */
 
-static int failures = 0;
-
-#define CHECK(cond, ...)                                                     \
-  do {                                                                       \
-    if (!(cond)) {                                                           \
-      failures++;                                                            \
-      fprintf(stderr, "%s:%d: FAILED CHECK(%s): ", __FILE__, __LINE__, #cond); \
-      fprintf(stderr, __VA_ARGS__);                                          \
-      fputc('\n', stderr);                                                   \
-    }                                                                        \
-  } while (0)
-
-/* |got - want| <= tol * scale, and got finite. */
-#define CHECK_REL(got, want, scale, tol, what)                                            \
-  do {                                                                                    \
-    const double g_ = (got), w_ = (want), s_ = (scale), t_ = (tol);                       \
-    if (!(isfinite(g_) && fabs(g_ - w_) <= t_ * s_)) {                                    \
-      failures++;                                                                         \
-      fprintf(stderr, "%s:%d: FAILED %s: got %.10g, want %.10g, error %.3g of %.3g > %.3g\n", \
-              __FILE__, __LINE__, what, g_, w_, fabs(g_ - w_) / s_, s_, t_);              \
-    }                                                                                     \
-  } while (0)
+#include "checkf.h"
 
 static char err[512];
 

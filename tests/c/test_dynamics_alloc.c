@@ -27,16 +27,7 @@
 
 #include "alloc_count.h"
 
-static int failures = 0;
-#define CHECK(cond, ...)                                                       \
-  do {                                                                         \
-    if (!(cond)) {                                                             \
-      failures++;                                                              \
-      fprintf(stderr, "%s:%d: FAILED CHECK(%s): ", __FILE__, __LINE__, #cond); \
-      fprintf(stderr, __VA_ARGS__);                                            \
-      fputc('\n', stderr);                                                     \
-    }                                                                          \
-  } while (0)
+#include "checkf.h"
 
 /* `steps` advances of d with a held force that varies from step to step, under the
  * counter; returns the calls counted. */

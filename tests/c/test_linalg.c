@@ -13,16 +13,7 @@
 
 #include "linalg.h"
 
-static int failures = 0;
-#define CHECK(cond, ...)                                                       \
-  do {                                                                         \
-    if (!(cond)) {                                                             \
-      failures++;                                                              \
-      fprintf(stderr, "%s:%d: FAILED CHECK(%s): ", __FILE__, __LINE__, #cond); \
-      fprintf(stderr, __VA_ARGS__);                                            \
-      fputc('\n', stderr);                                                     \
-    }                                                                          \
-  } while (0)
+#include "checkf.h"
 
 static double rel(double got, double want, double scale) { return fabs(got - want) / scale; }
 
