@@ -1,7 +1,7 @@
 """./grind identify: K, n and mu with their uncertainty from logged stable passes (paper §3).
 
-Reads passes (simulator run folders, or CSV measured elsewhere; formats in
-docs/identify.md), finds each pass's steady-state window from its force signal
+Reads passes (simulator run folders, LCM logs of ./grind cosim (lcmlog.py), or CSV
+measured elsewhere; formats in docs/identify.md), finds each pass's steady-state window from its force signal
 (steady.py), pairs it with its actual infeed (a gauge file, or the nominal infeed less
 Fn / k for a stated machine stiffness k), and solves eq. 16 in libgrind
 (grind_identify, through the Eigen shim).  Writes, into --out:
@@ -345,22 +345,77 @@ def read_sim_folder(d: Path, rep: Report) -> list[PassLog]:
     return logs
 
 
+LCM_LOG = "cosim.lcmlog"
+
+
+def read_lcm_input(path: Path, dt_s: float | None, wheel_diameter_mm: float, width_mm: float,
+                   rep: Report) -> list[PassLog]:
+    """An LCM log of ./grind cosim (lcmlog.py; docs/identify.md): the same per-pass series
+    as the CSV import.  Wheel diameter and ground width from run.conf beside the log, else
+    --wheel-diameter-mm / --width-mm (the defaults)."""
+    from . import lcmlog
+    try:
+        log = lcmlog.read(path, dt_s)
+    except lcmlog.LogError as e:
+        raise IdentifyError(str(e)) from None
+    for w in log.warnings:
+        rep.warn(w)
+    conf = log.run_conf
+    if "wheel_diameter_m" in conf:
+        wheel_diameter_mm = conf["wheel_diameter_m"] * 1e3
+    if "wheel_width_m" in conf:
+        width_mm = min(conf["wheel_width_m"], conf.get("workpiece_width_m", math.inf)) * 1e3
+    if not conf:
+        rep.warn(f"{path}: no run.conf beside it: wheel diameter {wheel_diameter_mm:g} mm and "
+                 f"ground width {width_mm:g} mm from --wheel-diameter-mm / --width-mm or the "
+                 "defaults")
+    name = path.parent.name if path.name == LCM_LOG else path.stem
+    single = len(log.strokes) == 1
+    logs = []
+    for s in log.strokes:
+        pid = name if single else f"{name}/{s.index}"
+        problem = s.problem
+        if problem is None and math.isfinite(s.nominal_infeed_mm) and s.nominal_infeed_mm <= 0:
+            problem = f"{path}: stroke {s.index} is a spark-out stroke (no infeed)"
+        lg = PassLog(pid, str(path), s.t_s, s.fn_N, s.ft_N, s.table_speed_m_per_min,
+                     s.wheel_speed_rpm, wheel_diameter_mm, width_mm,
+                     s.nominal_infeed_mm if math.isfinite(s.nominal_infeed_mm) else None,
+                     problem)
+        lg.notes.append(f"LCM log, stroke {s.index}; dt = {log.dt_s!r} s from {log.dt_source}; "
+                        "Fn, Ft = process_force_t.raw[OUT_FN], raw[OUT_FT]")
+        logs.append(lg)
+    return logs
+
+
+def _lcm_file(p: Path) -> bool:
+    from . import lcmlog
+    return p.suffix == ".lcmlog" or lcmlog.looks_like_log(p)
+
+
 def expand_inputs(inputs: list[str]) -> list[tuple[str, Path]]:
-    """(kind, path) for every input: 'sim' for a run folder, 'csv' for a file; a folder
-    without forces.csv stands for its subfolders that have one."""
+    """(kind, path) for every input: 'lcm' for an LCM log (a .lcmlog file, or a cosim run
+    folder with cosim.lcmlog, which is read in preference to its forces.csv), 'sim' for a
+    run folder, 'csv' for a file; a folder with neither stands for its subfolders that
+    have one."""
     out: list[tuple[str, Path]] = []
     for s in inputs:
         p = Path(s)
         if p.is_file():
-            out.append(("csv", p))
+            out.append(("lcm" if _lcm_file(p) else "csv", p))
+        elif p.is_dir() and (p / LCM_LOG).is_file():
+            out.append(("lcm", p / LCM_LOG))
         elif p.is_dir() and (p / "forces.csv").is_file():
             out.append(("sim", p))
         elif p.is_dir():
-            subs = sorted(q for q in p.iterdir() if q.is_dir() and (q / "forces.csv").is_file())
-            if not subs:
-                raise IdentifyError(f"{p}: a folder with no forces.csv and no run folders "
-                                    "(subfolders with forces.csv) in it")
-            out += [("sim", q) for q in subs]
+            before = len(out)
+            for q in sorted(q for q in p.iterdir() if q.is_dir()):
+                if (q / LCM_LOG).is_file():
+                    out.append(("lcm", q / LCM_LOG))
+                elif (q / "forces.csv").is_file():
+                    out.append(("sim", q))
+            if len(out) == before:
+                raise IdentifyError(f"{p}: a folder with no forces.csv or {LCM_LOG} and no run "
+                                    f"folders (subfolders with forces.csv or {LCM_LOG}) in it")
         else:
             raise IdentifyError(f"{p}: no such file or folder")
     return out
@@ -530,10 +585,15 @@ def run(args) -> dict:
     unreadable = 0
     for kind, path in expand_inputs(args.inputs):
         try:
-            logs += (read_sim_folder(path, rep) if kind == "sim"
-                     else read_csv_import(path, diameter, width, rep))
+            if kind == "lcm":
+                logs += read_lcm_input(path, getattr(args, "dt_s", None), diameter, width, rep)
+            else:
+                logs += (read_sim_folder(path, rep) if kind == "sim"
+                         else read_csv_import(path, diameter, width, rep))
         except IdentifyError as e:
-            rep.leave_out(path.stem if kind == "csv" else path.name, str(path), str(e))
+            pid = (path.parent.name if kind == "lcm" and path.name == LCM_LOG
+                   else path.stem if kind in ("csv", "lcm") else path.name)
+            rep.leave_out(pid, str(path), str(e))
             unreadable += 1
     ids: dict[str, str] = {}
     for lg in logs:
@@ -668,8 +728,10 @@ def register(sub: argparse._SubParsersAction) -> None:
             "INPUTS are simulator run folders (./grind sim --out DIR: forces.csv and\n"
             "summary.json), folders of run folders, or CSV files measured elsewhere with the\n"
             "columns t_s, fn_N, ft_N, table_speed_m_per_min, wheel_speed_rpm and optionally\n"
-            "pass and nominal_infeed_mm (docs/identify.md).  Each pass's steady-state window is\n"
-            "found from its normal force; its actual infeed comes from --gauge FILE (columns\n"
+            "pass and nominal_infeed_mm (docs/identify.md), or LCM logs of ./grind cosim (a\n"
+            "FILE.lcmlog, or a cosim folder with cosim.lcmlog, read in preference to its\n"
+            "forces.csv; dt from the run.conf beside the log, else --dt-s).  Each pass's\n"
+            "steady-state window is found from its normal force; its actual infeed comes from --gauge FILE (columns\n"
             "pass, actual_infeed_um) or is estimated as nominal - Fn / k with\n"
             "--machine-stiffness-N-per-um k.  Writes into --out: identified.toml ([force]\n"
             "K_J_per_mm3, n, mu, for ./grind sim --config), identify.json (estimates, standard\n"
@@ -683,7 +745,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "usable passes remain or the inputs cannot be read, 2 for a bad command line."),
     )
     p.add_argument("inputs", nargs="*", metavar="INPUT",
-                   help="run folder, folder of run folders, or CSV file (repeatable)")
+                   help="run folder, folder of run folders, CSV file or LCM log (repeatable)")
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default: the input, when it is a single folder)")
     p.add_argument("--gauge", metavar="FILE", help="actual infeeds: CSV with pass, actual_infeed_um")
@@ -701,6 +763,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="for CSV imports (default: params/default.toml, 400)")
     p.add_argument("--width-mm", type=float, metavar="B",
                    help="ground width b for CSV imports (default: the wheel's, 57)")
+    p.add_argument("--dt-s", type=float, metavar="DT",
+                   help="LCM logs: the step length (time = step * DT); default: cfg.dt_s of "
+                        "the run.conf beside the log (a log with neither is refused)")
     g = p.add_argument_group("steady-state window (docs/identify.md)")
     d = steady.Settings()
     g.add_argument("--baseline", choices=("idle", "none"), default="idle",

@@ -1,0 +1,264 @@
+"""./grind identify on LCM logs of ./grind cosim (tools/grindtools/lcmlog.py): a few Table 1
+cases run as short co-simulations (workpiece 30 mm x 57 mm, rigid contact, rigid machine,
+noise-free) identify to Table 2; damaged logs (cut short, garbage bytes, a channel missing,
+no steady state, no dt) are reported naming the file and the pass, the good passes used.
+
+Like test_cosim.py, the runs need root (a private network namespace per run) and the
+daemons built (GRIND_BUILD, else build/, else build-lcm/)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grindtools import cli
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _build() -> Path | None:
+    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
+    cands += [ROOT / "build", ROOT / "build-lcm"]
+    for b in cands:
+        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
+            return b
+    return None
+
+
+BUILD = _build()
+pytestmark = [
+    pytest.mark.skipif(BUILD is None, reason="co-simulation daemons not built"),
+    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
+                       reason="needs root and unshare for a private network namespace"),
+    pytest.mark.timeout(300),
+]
+
+# Table 1 cases (infeed mm, table speed m/min, wheel rpm): 4 distinct chip thicknesses;
+# "c" grinds two infeed levels, so its log holds two passes (ids c/0, c/1).
+CASES = {"a": (0.005, 5.0, 1322.0, 1), "b": (0.010, 10.0, 1277.0, 1),
+         "c": (0.015, 20.0, 1490.0, 2), "d": (0.020, 15.0, 1322.0, 1)}
+K, N, MU = 25.99, 0.11569, 1.8572
+
+SCRIPT = textwrap.dedent("""
+    import json, math, sys
+    from pathlib import Path
+    from grindtools import config, cosim
+    args = json.loads(sys.argv[1])
+    for name, (a, vw, rpm, passes) in args["cases"].items():
+        over = {"workpiece.length_mm": 30.0, "workpiece.width_mm": 57.0,
+                "force.contact_stiffness_N_per_um": math.inf, "programme.infeed_mm": a,
+                "programme.table_speed_m_per_min": vw, "wheel.speed_rpm": rpm,
+                "programme.passes": passes}
+        cfg = config.load([], [("test", k, v) for k, v in over.items()])
+        cosim.run(cfg, Path(args["root"]) / name, Path(args["build"]), timeout_s=60)
+""")
+
+KEEP = ("cosim.lcmlog", "run.conf")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("lcmruns")
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
+           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
+    arg = json.dumps({"cases": CASES, "root": str(root / "work"), "build": str(BUILD)})
+    r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
+                       env=env, timeout=200, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = root / "runs"
+    for name in CASES:            # what ./grind cosim --out keeps of the LCM side
+        (out / name).mkdir(parents=True)
+        for f in KEEP:
+            shutil.copy2(root / "work" / name / f, out / name / f)
+    return out
+
+
+def identify(capsys, *args: str) -> tuple[int, str, str]:
+    capsys.readouterr()
+    rc = cli.main(["identify", *args])
+    o = capsys.readouterr()
+    return rc, o.out, o.err
+
+
+def fit(capsys, out: Path, *inputs) -> tuple[int, dict | None, str]:
+    rc, _, err = identify(capsys, *map(str, inputs), "--machine-stiffness-N-per-um", "inf",
+                          "--out", str(out), "--no-windows-plot")
+    res = json.loads((out / "identify.json").read_text()) if rc == 0 else None
+    return rc, res, err
+
+
+def copy_run(runs: Path, name: str, dest: Path, conf: bool = True) -> Path:
+    dest.mkdir(parents=True)
+    shutil.copy2(runs / name / "cosim.lcmlog", dest / "cosim.lcmlog")
+    if conf:
+        shutil.copy2(runs / name / "run.conf", dest / "run.conf")
+    return dest / "cosim.lcmlog"
+
+
+def events(path: Path) -> list[tuple[int, int, str, bytes]]:
+    from grindtools import lcmlog
+    return [(num, 0, ch, data) for num, ch, data, _ in lcmlog.read_events(path).events]
+
+
+def lcmlog_events(path: Path):
+    from grindtools import lcmlog
+    return lcmlog.read_events(path).events
+
+
+def write_log(path: Path, evs) -> None:
+    with open(path, "wb") as f:
+        for i, (_num, ut, ch, data) in enumerate(evs):
+            c = ch.encode()
+            f.write(struct.pack(">IqqII", 0xEDA1DA01, i, ut, len(c), len(data)) + c + data)
+
+
+def test_fit_recovers_table2(runs, tmp_path, capsys):
+    rc, res, err = fit(capsys, tmp_path / "fit", *(runs / n for n in CASES))
+    assert rc == 0, err
+    ids = sorted(p["pass"] for p in res["passes"])
+    assert ids == ["a", "b", "c/0", "c/1", "d"] and not res["left_out"], (ids, res["left_out"])
+    h = {round(p["chip_thickness_mm"], 9) for p in res["passes"]}
+    assert len(h) == 4
+    assert res["K_J_per_mm3"] == pytest.approx(K, rel=2e-3)
+    assert res["n"] == pytest.approx(N, abs=5e-4)
+    assert res["mu"] == pytest.approx(MU, rel=5e-4)
+    p = next(p for p in res["passes"] if p["pass"] == "b")
+    assert p["table_speed_m_per_min"] == pytest.approx(10.0, rel=1e-6)
+    assert p["wheel_speed_rpm"] == pytest.approx(1277.0, rel=1e-9)
+    assert p["nominal_infeed_mm"] == pytest.approx(0.010, rel=1e-9)
+    assert p["width_mm"] == pytest.approx(57.0) and p["wheel_diameter_mm"] == pytest.approx(400.0)
+    # The second level of c (reverse stroke) has the same infeed and speed.
+    c1 = next(p for p in res["passes"] if p["pass"] == "c/1")
+    assert c1["nominal_infeed_mm"] == pytest.approx(0.015, rel=1e-9)
+    assert c1["table_speed_m_per_min"] == pytest.approx(20.0, rel=1e-6)
+    # A folder of cosim folders, and the log files themselves, read the same.
+    rc2, res2, err2 = fit(capsys, tmp_path / "fit2", runs)
+    assert rc2 == 0, err2
+    assert res2["K_J_per_mm3"] == res["K_J_per_mm3"] and res2["n"] == res["n"]
+    rc3, res3, _ = fit(capsys, tmp_path / "fit3", *(runs / n / "cosim.lcmlog" for n in CASES))
+    assert rc3 == 0 and sorted(p["pass"] for p in res3["passes"]) == ids
+
+
+def test_dt_from_option_or_refused(runs, tmp_path, capsys):
+    log = copy_run(runs, "a", tmp_path / "a", conf=False)
+    others = [runs / n for n in ("b", "c", "d")]
+    rc, res, err = fit(capsys, tmp_path / "fit", log, *others)
+    assert rc == 0, err
+    assert "the step length dt is unknown" in err and str(log) in err and "--dt-s" in err
+    assert [lo["pass"] for lo in res["left_out"]] == ["a"]
+    dt = float.fromhex(next(line.split("=")[1].strip() for line in
+                            (runs / "a" / "run.conf").read_text().splitlines()
+                            if line.startswith("cfg.dt_s")))
+    rc, _, err = identify(capsys, str(log), "--dt-s", repr(dt), "--machine-stiffness-N-per-um",
+                          "inf", "--width-mm", "57", "--out", str(tmp_path / "f2"),
+                          "--no-windows-plot", "--quiet")
+    assert rc == 1 and "1 usable pass" in err      # alone: read, but one pass is too few
+    rc, res, err = fit(capsys, tmp_path / "f3", log, *others, "--dt-s", repr(dt))
+    assert rc == 0 and not res["left_out"], err
+    assert "no run.conf beside it" in err
+    assert res["K_J_per_mm3"] == pytest.approx(K, rel=2e-3)
+
+
+def test_truncated_log(runs, tmp_path, capsys):
+    log = copy_run(runs, "a", tmp_path / "a")
+    data = log.read_bytes()
+    mid = next(off for _, _, _, off in lcmlog_events(log) if off > len(data) // 2)
+    log.write_bytes(data[:mid + 40])           # inside an event's payload
+    rc, res, err = fit(capsys, tmp_path / "fit", log, *(runs / n for n in ("b", "c", "d")))
+    assert rc == 0, err
+    assert f"{log}: the last event" in err and "cut short" in err
+    lo = {x["pass"]: x for x in res["left_out"]}
+    assert set(lo) == {"a"} and lo["a"]["source"] == str(log)
+    assert "left out: pass a" in err
+    assert len(res["passes"]) == 4
+
+
+def test_garbage_bytes(runs, tmp_path, capsys):
+    log = copy_run(runs, "d", tmp_path / "d")
+    data = bytearray(log.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 3000] = np.random.default_rng(3).integers(0, 256, 3000, dtype=np.uint8).tobytes()
+    log.write_bytes(bytes(data))
+    # and garbage inserted into the log of b between two whole events: nothing lost
+    logb = copy_run(runs, "b", tmp_path / "b")
+    raw = logb.read_bytes()
+    cut = next(off for _, _, _, off in lcmlog_events(logb) if off > len(raw) // 3)
+    logb.write_bytes(raw[:cut] + b"\x00garbage\xff" * 10 + raw[cut:])
+    rc, res, err = fit(capsys, tmp_path / "fit", log, logb, runs / "a", runs / "c")
+    assert rc == 0, err
+    lo = {x["pass"]: x["reason"] for x in res["left_out"]}
+    assert set(lo) == {"d"}, lo
+    assert str(log) in lo["d"] and "not an LCM event" in lo["d"] and "events lost" in lo["d"]
+    assert f"{logb}: 90 bytes at byte {cut}" in err and "no event lost" in err
+    assert sorted(p["pass"] for p in res["passes"]) == ["a", "b", "c/0", "c/1"]
+    # A file of nothing but garbage with the .lcmlog name.
+    junk = tmp_path / "junk" / "x.lcmlog"
+    junk.parent.mkdir()
+    shutil.copy2(runs / "a" / "run.conf", junk.parent / "run.conf")
+    junk.write_bytes(b"\x01\x02not a log" * 50)
+    rc, res, err = fit(capsys, tmp_path / "fit2", junk, *(runs / n for n in CASES))
+    assert rc == 0
+    assert f"{junk}: no LCM events in it" in err
+    assert [x["pass"] for x in res["left_out"]] == ["x"]
+
+
+def test_missing_channel(runs, tmp_path, capsys):
+    src = runs / "b" / "cosim.lcmlog"
+    d = tmp_path / "b"
+    d.mkdir()
+    shutil.copy2(runs / "b" / "run.conf", d / "run.conf")
+    log = d / "cosim.lcmlog"
+    write_log(log, [e for e in events(src) if e[2] != "GRIND_PROCESS_FORCE"])
+    rc, res, err = fit(capsys, tmp_path / "fit", log, runs / "a", runs / "c", runs / "d")
+    assert rc == 0, err
+    lo = {x["pass"]: x["reason"] for x in res["left_out"]}
+    assert set(lo) == {"b"}
+    assert f"{log}: no GRIND_PROCESS_FORCE events" in lo["b"] and "GRIND_AXIS_STATE (" in lo["b"]
+    # One pass of a two-pass log without its forces: that pass alone is left out.
+    sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
+    from grindmsg import process_force_t
+    d2 = tmp_path / "c"
+    d2.mkdir()
+    shutil.copy2(runs / "c" / "run.conf", d2 / "run.conf")
+    keep = [e for e in events(runs / "c" / "cosim.lcmlog")
+            if e[2] != "GRIND_PROCESS_FORCE" or process_force_t.decode(e[3]).pass_index != 1]
+    write_log(d2 / "cosim.lcmlog", keep)
+    rc, res, err = fit(capsys, tmp_path / "fit2", d2, runs / "a", runs / "b", runs / "d")
+    assert rc == 0, err
+    lo = {x["pass"]: x["reason"] for x in res["left_out"]}
+    assert set(lo) == {"c/1"} and "pass 1: no GRIND_PROCESS_FORCE events for it" in lo["c/1"]
+    assert str(d2 / "cosim.lcmlog") in lo["c/1"]
+
+
+def test_pass_without_steady_state(runs, tmp_path, capsys):
+    sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
+    from grindmsg import process_force_t
+    d = tmp_path / "c"
+    d.mkdir()
+    shutil.copy2(runs / "c" / "run.conf", d / "run.conf")
+    evs = []
+    for num, ut, ch, data in events(runs / "c" / "cosim.lcmlog"):
+        if ch == "GRIND_PROCESS_FORCE":
+            m = process_force_t.decode(data)
+            if m.pass_index == 0:      # a force that keeps rising: no plateau
+                g = 1.0 + 2e-3 * (m.step % 100000)
+                m.raw = [v * g for v in m.raw]
+                data = m.encode()
+        evs.append((num, ut, ch, data))
+    write_log(d / "cosim.lcmlog", evs)
+    rc, res, err = fit(capsys, tmp_path / "fit", d, runs / "a", runs / "b", runs / "d")
+    assert rc == 0, err
+    lo = {x["pass"]: x for x in res["left_out"]}
+    assert set(lo) == {"c/0"}, lo
+    assert lo["c/0"]["reason"].startswith("no steady state") and lo["c/0"]["source"] == str(d / "cosim.lcmlog")
+    assert "left out: pass c/0" in err
+    assert sorted(p["pass"] for p in res["passes"]) == ["a", "b", "c/1", "d"]
