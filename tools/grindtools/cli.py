@@ -62,6 +62,17 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
         p.add_argument(flag, dest=key, metavar="VALUE", help=f"sets {key}")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    c = p.add_argument_group(
+        "synthetic identification campaign",
+        "--table1-campaign runs the paper's whole Table 1 plan (48 single passes) instead, one "
+        "run folder per pass in DIR plus gauge.csv with the actual infeeds, for ./grind "
+        "identify (the same as ./grind identify --make-campaign DIR; docs/identify.md)")
+    c.add_argument("--table1-campaign", action="store_true", help="run the Table 1 plan")
+    c.add_argument("--campaign-noise", type=float, default=0.02,
+                   help="pass-to-pass relative scatter of the forces (default 0.02)")
+    c.add_argument("--campaign-machine-stiffness-N-per-um", type=float, default=float("inf"),
+                   help="static stiffness of the simulated machine (default inf: rigid)")
+    c.add_argument("--campaign-seed", type=int, default=1, help="random seed (default 1)")
     p.set_defaults(func=cmd_sim)
 
 
@@ -81,6 +92,16 @@ def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from . import outputs, plots, sim
+    if args.table1_campaign:
+        from . import campaign
+        campaign.make(Path(args.out), noise=args.campaign_noise,
+                      machine_stiffness_N_per_um=args.campaign_machine_stiffness_N_per_um,
+                      seed=args.campaign_seed, config_files=args.config,
+                      progress=not args.quiet)
+        if not args.quiet:
+            print(f"sim: Table 1 campaign (48 passes) in {args.out}/; identify it with "
+                  f"./grind identify {args.out} --gauge {args.out}/gauge.csv")
+        return 0
 
     cfg = cfgmod.load(args.config, overrides_from(args))
     out = Path(args.out)
