@@ -10,3 +10,7 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/dynamics.cmake)
 add_executable(grind-bench-loop bench_loop.c)
 target_link_libraries(grind-bench-loop PRIVATE grind::grind_static)
 target_compile_definitions(grind-bench-loop PRIVATE _DEFAULT_SOURCE)
+# grind-bench-rt: soft real-time wake-up latency, a bare clock_nanosleep loop beside the
+# same loop doing a period's process work (see README.md).
+add_executable(grind-bench-rt bench_rt.c)
+target_link_libraries(grind-bench-rt PRIVATE grind::grind_static m)

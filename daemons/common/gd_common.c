@@ -476,3 +476,91 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
   if (fclose(f) != 0 || bad) return -1;
   return rename(tmp, path);
 }
+
+/* ---- soft real-time mode ----------------------------------------------------------- */
+
+#include <sched.h>
+#include <sys/mman.h>
+
+int gd_rt_setup(const char* name, int prio) {
+  int got = 0;
+  if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) got |= 1;
+  else fprintf(stderr, "%s: warning: mlockall not permitted (%s): memory not locked\n", name,
+               strerror(errno));
+  struct sched_param sp;
+  memset(&sp, 0, sizeof sp);
+  sp.sched_priority = prio;
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) == 0) got |= 2;
+  else fprintf(stderr, "%s: warning: SCHED_FIFO not permitted (%s): running SCHED_OTHER\n",
+               name, strerror(errno));
+  return got;
+}
+
+int64_t gd_mono_ns(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+
+int gd_rt_init(gd_rt* r, int64_t period_ns, int64_t cap) {
+  memset(r, 0, sizeof *r);
+  r->period_ns = period_ns;
+  r->cap = cap > 0 ? cap : 1;
+  r->lat_ns = calloc((size_t)r->cap, sizeof *r->lat_ns);
+  if (!r->lat_ns) return -1;
+  memset(r->lat_ns, 0, (size_t)r->cap * sizeof *r->lat_ns); /* touch: resident when locked */
+  gd_rt_start(r, 0);
+  return 0;
+}
+
+void gd_rt_start(gd_rt* r, int64_t phase_ns) {
+  int64_t now = gd_mono_ns();
+  int64_t d = (now / r->period_ns) * r->period_ns + phase_ns; /* the first wait: d + period */
+  while (d + r->period_ns <= now) d += r->period_ns;
+  r->deadline_ns = d;
+}
+
+void gd_rt_free(gd_rt* r) {
+  free(r->lat_ns);
+  r->lat_ns = NULL;
+}
+
+int64_t gd_rt_wait(gd_rt* r) {
+  r->deadline_ns += r->period_ns;
+  struct timespec ts = {(time_t)(r->deadline_ns / 1000000000),
+                        (long)(r->deadline_ns % 1000000000)};
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
+  }
+  int64_t lat = gd_mono_ns() - r->deadline_ns;
+  if (lat < 0) lat = 0;
+  r->periods++;
+  if (lat > r->period_ns) { /* missed: skip to the next future deadline, no catch-up burst */
+    r->misses++;
+    r->skipped += lat / r->period_ns;
+    r->deadline_ns += (lat / r->period_ns) * r->period_ns;
+  }
+  if (lat > r->max_lat_ns) r->max_lat_ns = lat;
+  if (r->n < r->cap) r->lat_ns[r->n++] = lat > INT32_MAX ? INT32_MAX : (int32_t)lat;
+  return lat;
+}
+
+static int cmp_i32(const void* a, const void* b) {
+  int32_t x = *(const int32_t*)a, y = *(const int32_t*)b;
+  return (x > y) - (x < y);
+}
+
+void gd_rt_json(gd_rt* r, char* buf, size_t bufsz) {
+  int64_t recount = 0;
+  for (int64_t i = 0; i < r->n; i++) recount += r->lat_ns[i] > r->period_ns;
+  qsort(r->lat_ns, (size_t)r->n, sizeof *r->lat_ns, cmp_i32);
+  double p50 = r->n ? 1e-3 * r->lat_ns[r->n / 2] : 0;
+  double p99 = r->n ? 1e-3 * r->lat_ns[(r->n * 99) / 100 < r->n ? (r->n * 99) / 100 : r->n - 1] : 0;
+  snprintf(buf, bufsz,
+           "  \"rt_period_us\": %.3f,\n  \"rt_periods\": %lld,\n  \"rt_deadline_misses\": %lld,\n"
+           "  \"rt_misses_recounted_from_samples\": %lld,\n  \"rt_samples\": %lld,\n"
+           "  \"rt_periods_skipped\": %lld,\n"
+           "  \"rt_latency_p50_us\": %.3f,\n  \"rt_latency_p99_us\": %.3f,\n"
+           "  \"rt_latency_max_us\": %.3f",
+           1e-3 * (double)r->period_ns, (long long)r->periods, (long long)r->misses,
+           (long long)recount, (long long)r->n, (long long)r->skipped, p50, p99, 1e-3 * (double)r->max_lat_ns);
+}

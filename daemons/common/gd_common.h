@@ -112,3 +112,40 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
 int gd_all_finite(const double* v, int n);
 
 #endif /* GD_COMMON_H */
+
+/* ---- soft real-time mode ----------------------------------------------------------- */
+
+/* mlockall(MCL_CURRENT|MCL_FUTURE) and SCHED_FIFO at prio; a one-line warning to stderr
+ * for each that is not permitted (never a failure).  Returns a bit set: 1 locked, 2 FIFO. */
+int gd_rt_setup(const char* name, int prio);
+
+/* A fixed-period loop on absolute CLOCK_MONOTONIC deadlines (clock_nanosleep
+ * TIMER_ABSTIME).  Every wake-up's latency (wake - deadline) is measured; a wake-up later
+ * than the next deadline (latency > period) is a deadline miss; the loop then goes on
+ * at the next deadline still ahead (the ones passed over are counted as skipped), so a
+ * stall is not followed by a burst of empty periods.  Latencies are kept (up
+ * to cap samples, preallocated) for the percentiles of the final report. */
+typedef struct gd_rt {
+  int64_t period_ns;
+  int64_t deadline_ns;   /* the deadline slept to last */
+  int64_t periods;       /* wake-ups so far */
+  int64_t misses;        /* wake-ups with latency > period */
+  int64_t skipped;       /* deadlines passed over after a miss (no catch-up burst) */
+  int64_t max_lat_ns;
+  int32_t* lat_ns;       /* latency samples (clamped to INT32_MAX ns) */
+  int64_t cap, n;
+} gd_rt;
+
+int gd_rt_init(gd_rt* r, int64_t period_ns, int64_t cap);
+void gd_rt_free(gd_rt* r);
+int64_t gd_mono_ns(void);
+/* (Re)starts the deadlines at multiples of the period plus phase_ns on CLOCK_MONOTONIC
+ * (both daemons share the clock: the dynamics wakes at phase 0, the process daemon half a
+ * period later, so each finds the other's message of the period waiting).  Call after
+ * gd_rt_setup (mlockall can take milliseconds). */
+void gd_rt_start(gd_rt* r, int64_t phase_ns);
+/* Sleeps to the next deadline; returns the wake-up latency in ns. */
+int64_t gd_rt_wait(gd_rt* r);
+/* JSON members (no braces): periods, misses, the misses recounted from the samples,
+ * latency p50/p99/max in us.  Sorts the samples. */
+void gd_rt_json(gd_rt* r, char* buf, size_t bufsz);

@@ -16,6 +16,12 @@
  * the peer is taken as dead, the run ends in the safe state (feed hold, wheel retract,
  * announced on GRIND_AXIS_STATE) with exit status 3.
  *
+ * Soft real-time mode (--mode realtime --period-us N --hold-periods H): a fixed period;
+ * each period advances the programme and the structure round(period / dt) steps with the
+ * latest force received (the handler only copies it) and publishes the axis state of the
+ * period's first step; without a fresh force for more than H periods: safe stop (feed
+ * hold, wheel retract), exit 3.  The policy is in docs/cosim.md.
+ *
  * Records: one row of GRIND_REC_NCOLS doubles per step (as grind_loop_run_pass writes
  * them) to --record FILE, buffered.  At the end: a run_control_t STOP (so that the
  * process daemon writes its surface and exits), the final status (--status-out).
@@ -57,6 +63,14 @@ typedef struct dynd {
   gd_counters k;
   char message[240];
   double status_period, next_status;
+
+  /* soft real-time mode */
+  int rt;
+  int have_rx;                  /* a force was accepted */
+  int64_t last_rx_seq;          /* its step field (the process daemon's period count) */
+  int slot_new;
+  int64_t rt_periods;
+  grindmsg_process_force_t slot; /* latest accepted, copied by the handler */
 } dynd;
 
 static int force_valid(const grindmsg_process_force_t* f) {
@@ -78,6 +92,27 @@ static void on_force(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   }
   if (force_valid(&f) < 0) {
     d->k.rx_bad_value++;
+    return;
+  }
+  if (d->rt) { /* copy and count only; the periodic loop uses the latest */
+    if (d->have_rx && f.step == d->last_rx_seq) {
+      d->k.rx_duplicate++;
+      return;
+    }
+    if (d->have_rx && f.step < d->last_rx_seq) {
+      d->k.rx_bad_step++; /* out of order */
+      return;
+    }
+    if (f.step > d->rt_periods + 100) { /* more than the peer can have sent */
+      d->k.rx_bad_step++;
+      return;
+    }
+    if (d->have_rx) d->k.lost += f.step - d->last_rx_seq - 1;
+    d->k.rx_ok++;
+    d->have_rx = 1;
+    d->last_rx_seq = f.step;
+    d->slot = f;
+    d->slot_new = 1;
     return;
   }
   if (f.step != d->step || d->have_force) {
@@ -158,10 +193,144 @@ static void safe_stop(dynd* d, const grind_pass* pass, int pass_index) {
   d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP;
 }
 
+static void write_row(FILE* rec, const dynd* d, double t, const grind_pose* cmd,
+                      const grindmsg_process_force_t* f) {
+  double row[GRIND_REC_NCOLS];
+  const double* out = f->out;
+  row[GRIND_REC_T] = t;
+  row[GRIND_REC_Y] = cmd->y_m;
+  row[GRIND_REC_Z] = cmd->z_m;
+  row[GRIND_REC_FN] = out[0];
+  row[GRIND_REC_FT] = out[1];
+  row[GRIND_REC_FX] = out[2];
+  row[GRIND_REC_FY] = out[3];
+  row[GRIND_REC_FZ] = out[4];
+  row[GRIND_REC_TORQUE] = out[5];
+  row[GRIND_REC_MRR] = out[6];
+  row[GRIND_REC_CELLS] = out[8];
+  row[GRIND_REC_DEFLECTION] = out[7];
+  row[GRIND_REC_FN_RAW] = f->raw[0];
+  row[GRIND_REC_FT_RAW] = f->raw[1];
+  row[GRIND_REC_DISP_Y] = d->loop.out.disp_y_m;
+  row[GRIND_REC_DISP_Z] = d->loop.out.disp_z_m;
+  fwrite(row, sizeof row, 1, rec);
+}
+
+/* Soft real-time mode: each period drains the LCM socket (the handler copies the latest
+ * force), applies the hold policy, advances the programme and the structure nsub loop
+ * steps with the latest force and publishes the axis state of the period's first step.
+ * Returns the exit status (0 done, 1 signal, 3 safe stop, 4 process/structure error);
+ * *ip_out is the stroke reached. */
+static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_rt* rt,
+                  int64_t nsub, int hold_max, double peer_timeout_s, int* ip_out,
+                  int64_t* detect_periods) {
+  const grind_model* m = &d->model;
+  int lfd = lcm_get_fileno(d->lcm);
+  grindmsg_process_force_t latest;
+  memset(&latest, 0, sizeof latest);     /* zero force until the first answer */
+  int held = 0, ip = 0, rc = 0;
+  int64_t k = 0, since_rx = 0;
+  double t0 = 0, start = gd_mono_s();
+  while (ip < npasses) {
+    gd_rt_wait(rt);
+    d->rt_periods = rt->periods + rt->skipped; /* deadlines passed since the start */
+    for (;;) {
+      fd_set fds;
+      FD_ZERO(&fds);
+      FD_SET(lfd, &fds);
+      FD_SET(d->sigfd, &fds);
+      struct timeval tv = {0, 0};
+      int r = select((lfd > d->sigfd ? lfd : d->sigfd) + 1, &fds, NULL, NULL, &tv);
+      if (r <= 0) break;
+      if (FD_ISSET(d->sigfd, &fds) && gd_signal_pending(d->sigfd)) {
+        d->interrupted = 1;
+        *ip_out = ip;
+        return 1;
+      }
+      if (FD_ISSET(lfd, &fds)) lcm_handle(d->lcm);
+    }
+    if (d->slot_new) {
+      d->slot_new = 0;
+      latest = d->slot;
+      held = 0;
+      since_rx = 0;
+    } else if (d->have_rx) {
+      d->k.late++;
+      held++;
+      since_rx++;
+      if (held > hold_max) {
+        *detect_periods = since_rx;
+        snprintf(d->message, sizeof d->message,
+                 "no process force for %d periods (hold limit %d): peer lost, safe stop "
+                 "(feed hold, wheel retract)", held, hold_max);
+        rc = 3;
+        break;
+      }
+    } else if (gd_mono_s() - start > peer_timeout_s) {
+      snprintf(d->message, sizeof d->message,
+               "no process force within %g s of the start: safe stop", peer_timeout_s);
+      rc = 3;
+      break;
+    }
+    if (latest.status < 0) {
+      snprintf(d->message, sizeof d->message, "the process refused a step: %s",
+               grind_strerror(latest.status));
+      rc = 4;
+      break;
+    }
+    const grind_pass* pass = &passes[ip];
+    int64_t n = grind_pass_steps(m, pass);
+    grind_output raw = {latest.raw[0], latest.raw[1], latest.raw[2], latest.raw[3],
+                        latest.raw[4], latest.raw[5], latest.raw[6], latest.raw[7],
+                        latest.raw[8]};
+    int lrc = 0;
+    for (int64_t j = 0; j < nsub && k < n && lrc >= 0; j++, k++) {
+      grind_pose cmd, p;
+      double c, angle = d->loop.wheel_angle_rad;
+      grind_pass_pose(m, pass, k, &cmd);
+      grind_loop_begin(&d->loop, &cmd, &p, &c);
+      if (j == 0) {
+        grindmsg_axis_state_t a = {0};
+        a.utime = gd_utime();
+        a.step = d->step;
+        a.pass_index = ip;
+        a.datum_z_m = pass->z_m;
+        a.x_m = p.x_m;
+        a.y_m = p.y_m;
+        a.z_m = p.z_m;
+        a.omega_rad_per_s = p.omega_rad_per_s;
+        a.extra_compliance_m_per_N = c;
+        a.wheel_angle_rad = angle;
+        a.cmd_y_m = cmd.y_m;
+        a.cmd_z_m = cmd.z_m;
+        grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
+      }
+      lrc = grind_loop_end(&d->loop, &raw);
+      if (rec) write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &cmd, &latest);
+      d->step++;
+    }
+    if (lrc < 0) {
+      snprintf(d->message, sizeof d->message, "the structure diverged at step %lld "
+               "(machine.diverge_limit_mm): the coupling went unstable", (long long)d->step - 1);
+      rc = 4;
+      break;
+    }
+    if (k >= n) {
+      t0 += (double)n * m->cfg.dt_s;
+      k = 0;
+      ip++;
+    }
+    d->k.deadline_misses = rt->misses;
+    status_if_due(d);
+  }
+  *ip_out = ip < npasses ? ip + 1 : ip;
+  return rc;
+}
+
 static void usage(FILE* f) {
   fprintf(f,
           "usage: " NAME " --config FILE [options]\n"
-          "The machine-dynamics daemon of the libgrind co-simulation (lockstep).\n"
+          "The machine-dynamics daemon of the libgrind co-simulation (lockstep or soft real time).\n"
           "  -c, --config FILE        run configuration (key = value; see docs/cosim.md)\n"
           "  -u, --lcm-url URL        LCM URL (default " GD_DEFAULT_URL ")\n"
           "  -o, --record FILE        per-step records, GRIND_REC_NCOLS float64 a row\n"
@@ -170,20 +339,29 @@ static void usage(FILE* f) {
           "  -t, --retransmit-ms MS   re-send a step's axis state after MS (default 50)\n"
           "  -T, --peer-timeout-s S   no answer for S seconds: peer dead, safe stop (default 5)\n"
           "  -w, --wait-peer-s S      wait up to S seconds for grind-processd (default 10)\n"
+          "  -m, --mode MODE          lockstep (default) or realtime\n"
+          "  -p, --period-us N        real-time period (default 1000)\n"
+          "  -H, --hold-periods H     real time: hold the last force for at most H periods,\n"
+          "                           then a safe stop (default 5)\n"
           "  -h, --help\n");
 }
 
 int main(int argc, char** argv) {
   const char *conf_path = NULL, *url = GD_DEFAULT_URL, *record = NULL, *status_out = NULL;
   double status_hz = 10, retransmit_ms = 50, peer_timeout_s = 5, wait_peer_s = 10;
+  double period_us = 1000;
+  const char* mode = "lockstep";
+  int hold_max = 5;
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
       {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
       {"status-hz", required_argument, 0, 'r'},     {"retransmit-ms", required_argument, 0, 't'},
       {"peer-timeout-s", required_argument, 0, 'T'}, {"wait-peer-s", required_argument, 0, 'w'},
-      {"help", no_argument, 0, 'h'},                {0, 0, 0, 0}};
+      {"help", no_argument, 0, 'h'},                {"mode", required_argument, 0, 'm'},
+      {"period-us", required_argument, 0, 'p'},     {"hold-periods", required_argument, 0, 'H'},
+      {0, 0, 0, 0}};
   int o;
-  while ((o = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:h", opts, NULL)) != -1) {
+  while ((o = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:h", opts, NULL)) != -1) {
     switch (o) {
       case 'c': conf_path = optarg; break;
       case 'u': url = optarg; break;
@@ -193,12 +371,17 @@ int main(int argc, char** argv) {
       case 't': retransmit_ms = atof(optarg); break;
       case 'T': peer_timeout_s = atof(optarg); break;
       case 'w': wait_peer_s = atof(optarg); break;
+      case 'm': mode = optarg; break;
+      case 'p': period_us = atof(optarg); break;
+      case 'H': hold_max = atoi(optarg); break;
       case 'h': usage(stdout); return 0;
       default: usage(stderr); return 2;
     }
   }
   if (!conf_path || !(status_hz > 0 && status_hz <= 1000) || !(retransmit_ms > 0) ||
-      !(peer_timeout_s > 0) || !(wait_peer_s >= 0)) {
+      !(peer_timeout_s > 0) || !(wait_peer_s >= 0) ||
+      (strcmp(mode, "realtime") != 0 && strcmp(mode, "lockstep") != 0) ||
+      !(period_us >= 10 && period_us <= 1e6) || hold_max < 0) {
     usage(stderr);
     return 2;
   }
@@ -253,10 +436,30 @@ int main(int argc, char** argv) {
   if (d.peer_seen) d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_RUNNING;
 
   const grind_model* m = &d.model;
+  d.rt = !strcmp(mode, "realtime");
+  static gd_rt rt;
+  char rt_json[700] = "";
+  int64_t nsub = 1, detect_periods = 0;
+  int ip = 0;
+  if (d.rt && d.peer_seen && rc == 0 && !d.interrupted) {
+    nsub = (int64_t)floor(1e-6 * period_us / m->cfg.dt_s + 0.5);
+    if (nsub < 1) nsub = 1;
+    int64_t total = 0;
+    for (int i = 0; i < npasses; i++) total += grind_pass_steps(m, &passes[i]);
+    if (gd_rt_init(&rt, (int64_t)(period_us * 1e3), total / nsub + npasses + 1000) < 0) {
+      fprintf(stderr, NAME ": error: out of memory\n");
+      return 3;
+    }
+    gd_rt_setup(NAME, 70);
+    gd_rt_start(&rt, 0);
+    rc = rt_run(&d, passes, npasses, rec, &rt, nsub, hold_max, peer_timeout_s, &ip,
+                &detect_periods);
+    if (rc == 1) rc = 0; /* a signal: handled below as an interruption */
+    d.k.deadline_misses = rt.misses;
+  }
   double t0 = 0;
   double row[GRIND_REC_NCOLS];
-  int ip = 0;
-  for (ip = 0; ip < npasses && d.peer_seen && rc == 0 && !d.interrupted; ip++) {
+  for (ip = d.rt ? ip : 0; !d.rt && ip < npasses && d.peer_seen && rc == 0 && !d.interrupted; ip++) {
     const grind_pass* pass = &passes[ip];
     int64_t n = grind_pass_steps(m, pass);
     for (int64_t k = 0; k < n; k++) {
@@ -359,14 +562,22 @@ int main(int argc, char** argv) {
   gd_notify("STOPPING=1");
   if (rec && fclose(rec) != 0) rc = rc ? rc : 1;
   gd_publish_status(d.lcm, NAME, d.state_code, d.step - 1, &d.k, d.message);
+  if (d.rt) gd_rt_json(&rt, rt_json, sizeof rt_json); /* sorts: after the STOP went out */
   if (status_out) {
     grind_dyn_stats ds = {0};
     if (d.mach.dyn) grind_dyn_get_stats(d.mach.dyn, &ds);
-    char extra[400];
-    snprintf(extra, sizeof extra,
+    char extra[1600];
+    int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"steps\": %lld,\n  \"passes\": %d,\n"
-             "  \"dyn_failures\": %lld,\n  \"exit_status\": %d",
-             d.interrupted ? "true" : "false", (long long)d.step, ip, (long long)ds.failures, rc);
+             "  \"dyn_failures\": %lld,\n  \"exit_status\": %d,\n  \"mode\": \"%s\"",
+             d.interrupted ? "true" : "false", (long long)d.step, ip, (long long)ds.failures, rc,
+             mode);
+    if (d.rt && ne > 0 && ne < (int)sizeof extra)
+      snprintf(extra + ne, sizeof extra - (size_t)ne,
+               ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
+               "  \"rt_detect_periods\": %lld,\n  \"safe_stop\": %s",
+               rt_json, (long long)nsub, hold_max, (long long)detect_periods,
+               d.state_code == GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP ? "true" : "false");
     if (gd_write_status_json(status_out, NAME, d.state_code, d.step - 1, &d.k, d.message,
                              extra) < 0 && rc == 0)
       rc = 1;

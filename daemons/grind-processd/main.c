@@ -14,6 +14,13 @@
  * counted, never used.  A repeat of the last step (the peer re-sent after a lost answer)
  * is answered again from the stored output without stepping twice.
  *
+ * Soft real-time mode (--mode realtime --period-us N --hold-periods H): a fixed period on
+ * absolute CLOCK_MONOTONIC deadlines (memory locked, SCHED_FIFO when permitted); the
+ * handlers only validate, count and copy the latest axis state; the loop sub-steps the
+ * z-buffer over the period's steps (round(period / dt)) and publishes the force every
+ * period; without a fresh axis state it holds the last one for at most H periods, then
+ * stops cutting (safe stop, exit 3).  The policy is in docs/cosim.md.
+ *
  * Shutdown (SIGINT, SIGTERM or a run_control_t STOP with the run's config hash): the
  * surface is written (--surface-out), the final status too (--status-out), then exit 0.
  */
@@ -52,6 +59,27 @@ typedef struct procd {
   grindmsg_process_force_t last; /* answer to step next_step - 1 */
 
   int stop;                      /* STOP received */
+
+  /* soft real-time mode (--mode realtime) */
+  int rt;
+  int64_t nsub;                  /* process steps per period: round(period / dt) */
+  int hold_max;                  /* H: periods a held axis state may be used */
+  grind_pass* passes;
+  int npasses;
+  int64_t* pass_start;           /* global step index of each stroke's first step */
+  int64_t total_steps;
+  int have_rx;                   /* an axis state was accepted (the peer is armed) */
+  int64_t last_rx_step;          /* step of the last accepted axis state */
+  int slot_new;                  /* the handler copied a fresh one into slot */
+  grindmsg_axis_state_t slot;    /* latest accepted, copied by the handler */
+  grindmsg_axis_state_t cur;     /* the one in use (held while none arrives) */
+  int64_t next_cut;              /* global step the z-buffer is cut to */
+  int64_t rt_periods;            /* own periods so far */
+  int64_t steps_cut;             /* process steps run */
+  int64_t seq;                   /* force messages published (their step field) */
+  int held;                      /* consecutive periods without a fresh axis state */
+  int64_t detect_periods;        /* periods from the last fresh message to the safe stop */
+  char stop_reason[120];
   int state_code;
   gd_counters k;
   char message[200];
@@ -89,6 +117,20 @@ static int axis_valid(const grindmsg_axis_state_t* a) {
   return 0;
 }
 
+/* The step the dynamics' next period starts at, after one starting at step s: nsub steps
+ * later, or the next stroke's first step (a period does not cross a stroke's end). */
+static int64_t pass_of(const procd* d, int64_t s) {
+  int i = 0;
+  while (i + 1 < d->npasses && d->pass_start[i + 1] <= s) i++;
+  return i;
+}
+
+static int64_t period_after(const procd* d, int64_t s) {
+  int64_t i = pass_of(d, s);
+  int64_t end = d->pass_start[i] + grind_pass_steps(&d->model, &d->passes[i]);
+  return s + d->nsub < end ? s + d->nsub : end;
+}
+
 static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   procd* d = user;
   grindmsg_axis_state_t a;
@@ -99,6 +141,35 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   }
   if (axis_valid(&a) < 0) {
     d->k.rx_bad_value++;
+    return;
+  }
+  if (d->rt) { /* copy and count only: the periodic loop acts on it */
+    if (a.step >= d->total_steps || a.pass_index >= d->npasses ||
+        a.step < d->pass_start[a.pass_index] ||
+        a.step >= d->pass_start[a.pass_index] + grind_pass_steps(&d->model, &d->passes[a.pass_index])) {
+      d->k.rx_bad_value++;
+      return;
+    }
+    if (a.step > (d->rt_periods + 100) * d->nsub) { /* ahead of any real peer */
+      d->k.rx_bad_step++;
+      return;
+    }
+    if (d->have_rx && a.step == d->last_rx_step) {
+      d->k.rx_duplicate++;
+      return;
+    }
+    if (d->have_rx && a.step < d->last_rx_step) {
+      d->k.rx_bad_step++; /* out of order */
+      return;
+    }
+    if (d->have_rx) /* periods between the last one and this one that never arrived */
+      for (int64_t e = period_after(d, d->last_rx_step); e < a.step; e = period_after(d, e))
+        d->k.lost++;
+    d->k.rx_ok++;
+    d->have_rx = 1;
+    d->last_rx_step = a.step;
+    d->slot = a;
+    d->slot_new = 1;
     return;
   }
   if (a.step == d->next_step - 1 && d->have_last) { /* the peer missed our answer */
@@ -206,6 +277,123 @@ static int read_heights(procd* d, const char* path, char* err, size_t errsz) {
   return rc;
 }
 
+/* Cuts global steps [from, to) of stroke ip with the deviation (pose - commanded pose) and
+ * compliance of the axis state in use, held constant over the period. */
+static int cut_steps(procd* d, int ip, int64_t from, int64_t to) {
+  const grindmsg_axis_state_t* a = &d->cur;
+  const grind_pass* pass = &d->passes[ip];
+  int rc = 0;
+  for (int64_t j = from; j < to && rc >= 0; j++) {
+    grind_pose cmd;
+    grind_pass_pose(&d->model, pass, j - d->pass_start[ip], &cmd);
+    grind_pose p = {a->x_m, cmd.y_m + (a->y_m - a->cmd_y_m), cmd.z_m + (a->z_m - a->cmd_z_m),
+                    a->omega_rad_per_s};
+    rc = grind_step_compliant(&d->model, d->state, &p, a->extra_compliance_m_per_N);
+  }
+  return rc;
+}
+
+static void rt_safe_stop(procd* d, const char* why) {
+  d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP;
+  snprintf(d->stop_reason, sizeof d->stop_reason, "%s", why);
+  snprintf(d->message, sizeof d->message, "safe stop: %s", why);
+}
+
+/* Soft real-time mode: one period = drain the LCM socket (handlers copy), act on the
+ * latest axis state (or hold the last one for at most H periods), cut, publish the force.
+ * Returns 1 on a signal, 0 otherwise. */
+static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
+  int lfd = lcm_get_fileno(d->lcm);
+  double status_period = 1.0 / status_hz, next_status = 0;
+  int64_t since_rx = 0;
+  while (!d->stop && d->state_code != GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP &&
+         d->state_code != GRINDMSG_DAEMON_STATUS_T_STATE_ERROR) {
+    gd_rt_wait(rt);
+    d->rt_periods = rt->periods + rt->skipped; /* deadlines passed since the start */
+    for (;;) { /* drain without blocking */
+      fd_set fds;
+      FD_ZERO(&fds);
+      FD_SET(lfd, &fds);
+      FD_SET(sigfd, &fds);
+      struct timeval tv = {0, 0};
+      int r = select((lfd > sigfd ? lfd : sigfd) + 1, &fds, NULL, NULL, &tv);
+      if (r <= 0) break;
+      if (FD_ISSET(sigfd, &fds) && gd_signal_pending(sigfd)) return 1;
+      if (FD_ISSET(lfd, &fds)) lcm_handle(d->lcm);
+    }
+    int64_t from = 0, to = 0;
+    int ip = d->cur_pass;
+    if (d->slot_new) {
+      d->slot_new = 0;
+      d->held = 0;
+      since_rx = 0;
+      d->cur = d->slot;
+      if (d->cur.flags & (GRINDMSG_AXIS_STATE_T_FLAG_HOLD | GRINDMSG_AXIS_STATE_T_FLAG_RETRACT)) {
+        d->detect_periods = 0;
+        rt_safe_stop(d, "the dynamics daemon announced feed hold / wheel retract");
+        break;
+      }
+      ip = d->cur.pass_index;
+      if (ip != d->cur_pass) { /* a new stroke: rebase, as offline */
+        grind_zbuffer_rebase(&d->model, d->state, d->cur.datum_z_m);
+        d->cur_pass = ip;
+        d->next_cut = d->cur.step;
+      }
+      if (d->state_code == GRINDMSG_DAEMON_STATUS_T_STATE_READY)
+        d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_RUNNING;
+      /* from where the z-buffer was cut to: steps of periods whose axis state was
+       * superseded in the slot (after a stall) are cut now, with the latest deviation */
+      from = d->next_cut;
+      to = d->cur.step + d->nsub;
+    } else if (d->have_rx) { /* nothing fresh: hold the last axis state */
+      d->k.late++;
+      d->held++;
+      since_rx++;
+      if (d->held > d->hold_max) {
+        d->detect_periods = since_rx;
+        char why[120];
+        snprintf(why, sizeof why, "no axis state for %d periods (hold limit %d): peer lost",
+                 d->held, d->hold_max);
+        rt_safe_stop(d, why);
+        break;
+      }
+      from = d->next_cut;
+      to = d->next_cut + d->nsub;
+    }
+    if (d->have_rx) {
+      int64_t end = d->pass_start[ip] + grind_pass_steps(&d->model, &d->passes[ip]);
+      if (to > end) to = end;
+      int rc = from < to ? cut_steps(d, ip, from, to) : 0;
+      if (from < to) d->steps_cut += to - from;
+      if (to > d->next_cut) d->next_cut = to;
+      grindmsg_process_force_t* f = &d->last;
+      memset(f, 0, sizeof *f);
+      f->step = d->seq++;
+      f->pass_index = ip;
+      f->status = rc < 0 ? rc : 0;
+      output_array(&d->state->out, f->out);
+      output_array(&d->state->raw, f->raw);
+      f->removed_m3 = d->state->removed_m3;
+      d->next_step = d->next_cut;
+      publish_force(d);
+      if (rc < 0) {
+        snprintf(d->message, sizeof d->message, "step %lld: %s", (long long)(to - 1),
+                 grind_strerror(rc));
+        d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_ERROR;
+      }
+    }
+    double now = gd_mono_s();
+    if (now >= next_status) {
+      d->k.deadline_misses = rt->misses;
+      d->k.process_warnings = d->state->warnings[0] + d->state->warnings[1];
+      gd_publish_status(d->lcm, NAME, d->state_code, d->next_step - 1, &d->k, d->message);
+      gd_notify("WATCHDOG=1");
+      next_status = now + status_period;
+    }
+  }
+  return 0;
+}
+
 static void usage(FILE* f) {
   fprintf(f,
           "usage: " NAME " --config FILE [options]\n"
@@ -215,30 +403,44 @@ static void usage(FILE* f) {
           "  -s, --surface-out FILE  final z-buffer heights, nx*ny float64 (at exit)\n"
           "  -S, --status-out FILE   final status report, JSON (at exit)\n"
           "  -r, --status-hz HZ      status/heartbeat rate on GRIND_STATUS (default 10)\n"
+          "  -m, --mode MODE         lockstep (default) or realtime\n"
+          "  -p, --period-us N       real-time period (default 1000)\n"
+          "  -H, --hold-periods H    real time: hold the last axis state for at most H\n"
+          "                          periods, then a safe stop (default 5)\n"
           "  -h, --help\n");
 }
 
 int main(int argc, char** argv) {
   const char *conf_path = NULL, *url = GD_DEFAULT_URL, *surface_out = NULL, *status_out = NULL;
-  double status_hz = 10;
+  double status_hz = 10, period_us = 1000;
+  const char* mode = "lockstep";
+  int hold_max = 5;
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},      {"lcm-url", required_argument, 0, 'u'},
       {"surface-out", required_argument, 0, 's'}, {"status-out", required_argument, 0, 'S'},
       {"status-hz", required_argument, 0, 'r'},   {"help", no_argument, 0, 'h'},
+      {"mode", required_argument, 0, 'm'},        {"period-us", required_argument, 0, 'p'},
+      {"hold-periods", required_argument, 0, 'H'},
       {0, 0, 0, 0}};
   int o;
-  while ((o = getopt_long(argc, argv, "c:u:s:S:r:h", opts, NULL)) != -1) {
+  while ((o = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:h", opts, NULL)) != -1) {
     switch (o) {
       case 'c': conf_path = optarg; break;
       case 'u': url = optarg; break;
       case 's': surface_out = optarg; break;
       case 'S': status_out = optarg; break;
       case 'r': status_hz = atof(optarg); break;
+      case 'm': mode = optarg; break;
+      case 'p': period_us = atof(optarg); break;
+      case 'H': hold_max = atoi(optarg); break;
       case 'h': usage(stdout); return 0;
       default: usage(stderr); return 2;
     }
   }
-  if (!conf_path || !(status_hz > 0 && status_hz <= 1000)) {
+  int rt_mode = !strcmp(mode, "realtime");
+  if (!conf_path || !(status_hz > 0 && status_hz <= 1000) ||
+      (!rt_mode && strcmp(mode, "lockstep") != 0) || !(period_us >= 10 && period_us <= 1e6) ||
+      hold_max < 0) {
     usage(stderr);
     return 2;
   }
@@ -261,6 +463,21 @@ int main(int argc, char** argv) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
+  d.rt = rt_mode;
+  d.hold_max = hold_max;
+  if (rt_mode) {
+    if (gd_conf_passes(&conf, &d.passes, &d.npasses, err, sizeof err) < 0) {
+      fprintf(stderr, NAME ": error: %s\n", err);
+      return 2;
+    }
+    d.pass_start = calloc((size_t)d.npasses, sizeof *d.pass_start);
+    for (int i = 0; i < d.npasses; i++) {
+      d.pass_start[i] = d.total_steps;
+      d.total_steps += grind_pass_steps(&d.model, &d.passes[i]);
+    }
+    d.nsub = (int64_t)floor(1e-6 * period_us / d.model.cfg.dt_s + 0.5);
+    if (d.nsub < 1) d.nsub = 1;
+  }
   gd_conf_free(&conf);
   d.cur_pass = -1;
   int sigfd = gd_signals_install();
@@ -277,7 +494,20 @@ int main(int argc, char** argv) {
   double period = 1.0 / status_hz, next_status = gd_mono_s();
   int lfd = lcm_get_fileno(d.lcm);
   int interrupted = 0;
-  while (!d.stop) {
+  static gd_rt rt;
+  char rt_json[700] = "";
+  if (rt_mode) {
+    if (gd_rt_init(&rt, (int64_t)(period_us * 1e3), 4 * d.total_steps / d.nsub + 600000) < 0) {
+      fprintf(stderr, NAME ": error: out of memory\n");
+      return 3;
+    }
+    gd_rt_setup(NAME, 60);
+    gd_rt_start(&rt, rt.period_ns / 2);
+    interrupted = rt_loop(&d, sigfd, status_hz, &rt);
+    d.k.deadline_misses = rt.misses;
+    gd_rt_json(&rt, rt_json, sizeof rt_json);
+  }
+  while (!rt_mode && !d.stop) {
     double now = gd_mono_s();
     if (now >= next_status) {
       d.k.process_warnings = d.state->warnings[0] + d.state->warnings[1];
@@ -300,9 +530,13 @@ int main(int argc, char** argv) {
     if (r > 0 && FD_ISSET(lfd, &fds)) lcm_handle(d.lcm);
   }
   gd_notify("STOPPING=1");
-  if (d.state_code != GRINDMSG_DAEMON_STATUS_T_STATE_ERROR)
-    d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_DONE;
   int rc = 0;
+  if (d.state_code == GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP) {
+    rc = 3;
+    fprintf(stderr, NAME ": %s\n", d.message);
+  } else if (d.state_code != GRINDMSG_DAEMON_STATUS_T_STATE_ERROR) {
+    d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_DONE;
+  }
   if (surface_out && write_surface(&d, surface_out) < 0) {
     fprintf(stderr, NAME ": error: cannot write %s: %s\n", surface_out, strerror(errno));
     rc = 1;
@@ -310,14 +544,21 @@ int main(int argc, char** argv) {
   d.k.process_warnings = d.state->warnings[0] + d.state->warnings[1];
   gd_publish_status(d.lcm, NAME, d.state_code, d.next_step - 1, &d.k, d.message);
   if (status_out) {
-    char extra[400];
-    snprintf(extra, sizeof extra,
+    char extra[1600];
+    int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"removed_m3\": %.17g,\n"
              "  \"removed_volume_m3\": %.17g,\n  \"nx\": %d,\n  \"ny\": %d,\n"
-             "  \"warnings\": [%lld, %lld]",
+             "  \"warnings\": [%lld, %lld],\n  \"mode\": \"%s\"",
              interrupted ? "true" : "false", d.state->removed_m3,
              grind_zbuffer_removed_volume(&d.model, d.state), d.model.nx, d.model.ny,
-             (long long)d.state->warnings[0], (long long)d.state->warnings[1]);
+             (long long)d.state->warnings[0], (long long)d.state->warnings[1], mode);
+    if (rt_mode && ne > 0 && ne < (int)sizeof extra)
+      snprintf(extra + ne, sizeof extra - (size_t)ne,
+               ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
+               "  \"rt_steps_cut\": %lld,\n  \"rt_forces_sent\": %lld,\n"
+               "  \"rt_detect_periods\": %lld,\n  \"safe_stop_reason\": \"%s\"",
+               rt_json, (long long)d.nsub, d.hold_max, (long long)d.steps_cut,
+               (long long)d.seq, (long long)d.detect_periods, d.stop_reason);
     if (gd_write_status_json(status_out, NAME, d.state_code, d.next_step - 1, &d.k, d.message,
                              extra) < 0)
       rc = 1;

@@ -221,9 +221,16 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
     return sent
 
 
-def inside(work: Path, build: Path, timeout_s: float, fuzz: int) -> int:
-    """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json."""
+def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
+           period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
+           hold_periods: int = 5) -> int:
+    """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
+    In real-time mode (mode="realtime") both daemons get --mode realtime --period-us N;
+    kill names a daemon to SIGKILL kill_after_s seconds after the start (a test of the
+    peer-loss policy)."""
     d = daemon_paths(build)
+    rt = (["--mode", "realtime", "--period-us", str(period_us), "--hold-periods",
+           str(hold_periods)] if mode == "realtime" else [])
     log = work / "cosim.lcmlog"
     env = dict(os.environ)
     env.pop("NOTIFY_SOCKET", None)
@@ -242,17 +249,22 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int) -> int:
             procs["grind-processd"] = subprocess.Popen(
                 [str(d["grind-processd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--surface-out", str(work / "surface.f64"),
-                 "--status-out", str(work / "processd.json")], stdout=po,
+                 "--status-out", str(work / "processd.json"), *rt], stdout=po,
                 stderr=subprocess.STDOUT, env=env)
         with open(work / "dynamicsd.txt", "w") as do:
             procs["grind-dynamicsd"] = subprocess.Popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
-                 "--status-out", str(work / "dynamicsd.json")], stdout=do,
+                 "--status-out", str(work / "dynamicsd.json"), *rt], stdout=do,
                 stderr=subprocess.STDOUT, env=env)
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
         dyn = procs["grind-dynamicsd"]
+        if kill:
+            while time.monotonic() - t0 < kill_after_s and dyn.poll() is None:
+                time.sleep(0.01)
+            procs[kill].kill()
+            report["killed"] = {"daemon": kill, "after_s": time.monotonic() - t0}
         try:
             dyn.wait(max(1.0, timeout_s - (time.monotonic() - t0)))
         except subprocess.TimeoutExpired:
@@ -276,9 +288,14 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int) -> int:
 # ---- outside: run and write -----------------------------------------------------------
 
 def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: float = 600,
-        fuzz: int = 0) -> dict:
+        fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
+        kill_after_s: float = 0.0, hold_periods: int = 5) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
-    records (rows of native.REC_COLS), heights, daemon statuses, the run report."""
+    records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
+    kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
+    returned without records or heights (the survivor's status says how it ended)."""
+    if mode not in ("lockstep", "realtime"):
+        raise CosimError(f"mode {mode!r}: expected lockstep or realtime")
     build = build or build_dir()
     daemon_paths(build)
     if os.geteuid() != 0:
@@ -292,7 +309,9 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         with (work / "run.conf").open("a") as f:
             f.write(f"initial_heights = {work / 'initial_heights.f64'}\n")
     argv = [sys.executable, "-m", "grindtools.cosim", "--inside", str(work),
-            "--build", str(build), "--timeout-s", str(timeout_s), "--fuzz", str(fuzz)]
+            "--build", str(build), "--timeout-s", str(timeout_s), "--fuzz", str(fuzz),
+            "--mode", mode, "--period-us", str(int(period_us)), "--kill", kill,
+            "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods))]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -307,6 +326,9 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         p = work / f
         status[n] = json.loads(p.read_text()) if p.exists() else None
     rc = report["exit_status"]
+    if kill:
+        return {"records": None, "heights": None, "status": status, "report": report,
+                "info": info, "wall_s": wall}
     if rc.get("grind-dynamicsd") != 0 or rc.get("grind-processd") != 0:
         logs = "; ".join(f"{n}: {(work / t).read_text().strip()[-500:]}"
                          for n, t in (("processd", "processd.txt"), ("dynamicsd", "dynamicsd.txt"))
@@ -346,14 +368,17 @@ def result_of(cfg: cfgmod.Config, facts: dict):
 def register(sub: argparse._SubParsersAction) -> None:
     from .cli import FLAGS
     p = sub.add_parser(
-        "cosim", help="co-simulate over LCM: grind-processd + grind-dynamicsd in lockstep",
+        "cosim", help="co-simulate over LCM: grind-processd + grind-dynamicsd (lockstep or "
+                      "soft real time)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
             "Run the programme as a co-simulation of the two daemons (docs/cosim.md), in\n"
             "lockstep: every step waits for the peer's message of that step, so the forces\n"
             "equal ./grind sim on the same configuration bit for bit.  Everything runs in a\n"
             "private network namespace (lo only, multicast route, ttl=0; needs root), with\n"
-            "lcm-logger recording every channel.  Writes to DIR:\n"
+            "lcm-logger recording every channel.  --mode realtime runs both daemons on a\n"
+            "fixed period instead (--period-us, 1 kHz default; the latest peer message held\n"
+            "for at most --hold-periods periods, then a safe stop).  Writes to DIR:\n"
             "  cosim.lcmlog       the LCM log (lcm-logplayer, Python lcm.EventLog)\n"
             "  forces.csv, summary.json, surface.gsf, *.png   as ./grind sim\n"
             "  status.json        the daemons' final status (counters, exit status)\n"
@@ -368,6 +393,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--timeout-s", type=float, default=3600,
                    help="stop the daemons after this many seconds (default 3600)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep (default: equals ./grind sim bit for bit) or realtime (a "
+                        "fixed period, the latest peer message, see docs/cosim.md)")
+    p.add_argument("--period-us", type=int, default=1000, metavar="N",
+                   help="real-time period in microseconds (default 1000 = 1 kHz)")
+    p.add_argument("--hold-periods", type=int, default=5, metavar="H",
+                   help="real time: use a held peer message for at most H periods, then "
+                        "a safe stop (default 5)")
     p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_cosim)
@@ -383,11 +416,16 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.cosim-", dir=out.parent))
     try:
-        facts = run(cfg, work, timeout_s=args.timeout_s)
+        if args.hold_periods < 0:
+            raise cfgmod.ConfigError(f"--hold-periods {args.hold_periods}: expected >= 0")
+        if not 10 <= args.period_us <= 1_000_000:
+            raise cfgmod.ConfigError(f"--period-us {args.period_us}: expected 10..1000000")
+        facts = run(cfg, work, timeout_s=args.timeout_s, mode=args.mode,
+                    period_us=args.period_us, hold_periods=args.hold_periods)
         res = result_of(cfg, facts)
         summ = outputs.summary(res)
         summ["wall_time_s"] = facts["wall_s"]
-        summ["cosim"] = {"mode": "lockstep", "lcm_url": LCM_URL,
+        summ["cosim"] = {"mode": args.mode, "lcm_url": LCM_URL,
                          "steps_per_s": summ["steps"] / max(facts["report"]["wall_s"], 1e-9),
                          "status": facts["status"], "run": facts["report"]}
         dx, dy = res.si["dx_m"], res.si["dy_m"]
@@ -413,7 +451,7 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     shutil.rmtree(work, ignore_errors=True)
     if not args.quiet:
         fmt = lambda v, f: "n/a" if v is None else format(v, f)
-        print(f"cosim: {summ['steps']} lockstep steps in {facts['report']['wall_s']:.2f} s "
+        print(f"cosim: {summ['steps']} {args.mode} steps in {facts['report']['wall_s']:.2f} s "
               f"({summ['cosim']['steps_per_s']:.0f} steps/s); Fn = {fmt(summ['fn_mean_N'], '.2f')} N, "
               f"Ft = {fmt(summ['ft_mean_N'], '.2f')} N -> {out}/")
     return 0
@@ -425,8 +463,14 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--build", type=Path, required=True)
     ap.add_argument("--timeout-s", type=float, default=600)
     ap.add_argument("--fuzz", type=int, default=0)
+    ap.add_argument("--mode", default="lockstep")
+    ap.add_argument("--period-us", type=int, default=1000)
+    ap.add_argument("--kill", default="")
+    ap.add_argument("--kill-after-s", type=float, default=0.0)
+    ap.add_argument("--hold-periods", type=int, default=5)
     a = ap.parse_args(argv)
-    return inside(a.inside, a.build, a.timeout_s, a.fuzz)
+    return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
+                  a.kill_after_s, a.hold_periods)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,132 @@
+"""The co-simulation in soft real-time mode (./grind cosim --mode realtime, docs/cosim.md):
+a run of about 2 s at 1 kHz completes on an idle machine without losing a message, its
+deadline-miss counter agrees with the wake-up latencies the daemon measured, and a daemon
+killed with SIGKILL mid-run is detected by the other within 10 periods, which ends in the
+safe state (feed hold and wheel retract, or the process no longer cutting).
+
+Like test_cosim.py: needs root (a private network namespace per run, lo only) and the
+daemons built (GRIND_BUILD, else build/, else build-lcm/)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _build() -> Path | None:
+    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
+    cands += [ROOT / "build", ROOT / "build-lcm"]
+    for b in cands:
+        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
+            return b
+    return None
+
+
+BUILD = _build()
+pytestmark = [
+    pytest.mark.skipif(BUILD is None, reason="co-simulation daemons not built"),
+    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
+                       reason="needs root and unshare for a private network namespace"),
+    pytest.mark.timeout(120),
+]
+
+# Two strokes of 75 mm on the 57 mm wide workpiece (the default wheel and grid): 15,990
+# steps of dt = 0.12 ms, 8 per 1 ms period, so about 2,000 periods = 2 s at 1 kHz.
+OVERRIDES = {"workpiece.length_mm": 75.0, "workpiece.width_mm": 57.0, "programme.passes": 2}
+PERIOD_US = 1000
+
+SCRIPT = textwrap.dedent("""
+    import json, sys
+    from pathlib import Path
+    from grindtools import config, cosim
+    args = json.loads(sys.argv[1])
+    cfg = config.load([], [("test", k, v) for k, v in args["overrides"].items()])
+    facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=60,
+                      mode="realtime", period_us=args["period_us"], kill=args["kill"],
+                      kill_after_s=args["kill_after_s"], hold_periods=args["hold"])
+    steps = None if facts["records"] is None else int(facts["records"].shape[0])
+    total = sum(n for _, _, n, _ in facts["info"]["jobs"])
+    print(json.dumps({"steps": steps, "total": total, "status": facts["status"],
+                      "report": facts["report"]}))
+""")
+
+
+def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5) -> dict:
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
+           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
+    arg = json.dumps({"overrides": OVERRIDES, "work": str(tmp_path / "work"),
+                      "build": str(BUILD), "period_us": PERIOD_US, "kill": kill,
+                      "kill_after_s": kill_after_s, "hold": hold})
+    r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
+                       env=env, timeout=100, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_realtime_run_completes_loses_nothing_and_counts_misses(tmp_path):
+    # This machine is a VM: the hypervisor steals the CPU now and then for up to ~20 ms,
+    # even from a SCHED_FIFO thread.  Such a stall is counted (deadline misses, late
+    # periods), and with the default hold limit of 5 periods it would end the run in the
+    # safe state as the policy says; this run is about completing and counting, so it
+    # allows a hold of 100 periods (the kill tests below use the default 5).
+    out = _run(tmp_path, hold=100)
+    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+                                            "grind-dynamicsd": 0}
+    assert out["steps"] == out["total"] > 15000
+    for name in ("grind-processd", "grind-dynamicsd"):
+        st = out["status"][name]
+        assert st["state"] == "done" and st["mode"] == "realtime", st
+        assert st["lost"] == 0, (name, st)
+        assert st["rx_bad_decode"] == st["rx_bad_value"] == st["rx_bad_step"] == 0, st
+        assert st["rt_steps_per_period"] == 8
+        # about 2 s at 1 kHz (the programme's 2,000 periods plus start and end)
+        assert 1900 <= st["rt_periods"] <= 2600, st
+        assert st["rt_hold_periods"] == 100
+        assert st["rt_samples"] == st["rt_periods"] and st["rt_periods_skipped"] >= 0
+        # every period whose wake-up came after the next deadline is counted, once
+        assert st["deadline_misses"] == st["rt_deadline_misses"] == \
+            st["rt_misses_recounted_from_samples"] >= 0, st
+        if st["rt_latency_max_us"] <= st["rt_period_us"]:
+            assert st["deadline_misses"] == 0
+        assert 0 <= st["rt_latency_p50_us"] <= st["rt_latency_p99_us"] <= st["rt_latency_max_us"]
+        assert st["rx_ok"] >= 0.95 * st["rt_periods"] - 30, st
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["rt_steps_cut"] == out["total"]
+    # every force the process daemon sent reached the dynamics daemon, but for the last
+    # one or two, sent after the dynamics daemon's final period
+    assert 0 <= p["rt_forces_sent"] - d["rx_ok"] <= 3, (d["rx_ok"], p["rt_forces_sent"])
+
+
+@pytest.mark.parametrize("victim", ["grind-processd", "grind-dynamicsd"])
+def test_sigkill_of_one_daemon_ends_the_other_in_the_safe_state(tmp_path, victim):
+    # This VM's hypervisor now and then takes the CPU for 6-21 ms, longer than the 5-period
+    # hold limit: such a stall ends the run in the safe state before the kill, as the policy
+    # says (docs/cosim.md), and leaves nothing to test.  Such runs (the victim wrote its own
+    # final status: it was not killed first) are repeated, at most twice.
+    for attempt in range(3):
+        work = tmp_path / f"attempt{attempt}"
+        work.mkdir()
+        out = _run(work, kill=victim, kill_after_s=1.0)
+        if out["status"][victim] is None:
+            break
+    assert out["report"]["killed"]["daemon"] == victim
+    survivor = ({"grind-processd", "grind-dynamicsd"} - {victim}).pop()
+    st = out["status"][survivor]
+    assert out["report"]["exit_status"][survivor] == 3, out["report"]
+    assert out["status"][victim] is None          # SIGKILL: no final status written
+    assert st["state"] == "safe_stop", st
+    assert "peer lost" in st["message"], st
+    # detected within 10 periods of the last message received (hold limit 5, then stop)
+    assert st["rt_hold_periods"] == 5
+    assert 1 <= st["rt_detect_periods"] <= 10, st
+    assert st["late"] >= st["rt_detect_periods"] - 1
+    assert st["step"] < out["total"] - 1           # stopped mid-run, not at the end
