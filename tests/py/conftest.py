@@ -58,3 +58,31 @@ def grind_cli(*args: str, check: bool = False) -> subprocess.CompletedProcess:
 def table1_rigid():
     """Every Table 1 combination simulated once at the default grid (shared by tests)."""
     return {c: run_sim(static_overrides(*c)) for c in TABLE1}
+
+
+def _cosim_build() -> Path | None:
+    """The build holding the co-simulation daemons: $GRIND_BUILD, else build/, else
+    build-lcm/ (None if none has them)."""
+    import os
+    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
+    cands += [ROOT / "build", ROOT / "build-lcm"]
+    for b in cands:
+        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
+            return b
+    return None
+
+
+COSIM_BUILD = _cosim_build()
+
+
+def cosim_marks(timeout_s: int) -> list:
+    """pytestmark for tests that run the daemons: skipped with a clear reason when they
+    are not built or when a private network namespace cannot be made (needs root)."""
+    import os
+    import shutil
+    return [
+        pytest.mark.skipif(COSIM_BUILD is None, reason="co-simulation daemons not built"),
+        pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
+                           reason="needs root and unshare for a private network namespace"),
+        pytest.mark.timeout(timeout_s),
+    ]

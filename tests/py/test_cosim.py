@@ -11,8 +11,6 @@ comparison is of one library against itself, offline versus split over LCM."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -20,25 +18,13 @@ from pathlib import Path
 
 import pytest
 
+from conftest import COSIM_BUILD, cosim_marks
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _build() -> Path | None:
-    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
-    cands += [ROOT / "build", ROOT / "build-lcm"]
-    for b in cands:
-        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
-            return b
-    return None
-
-
-BUILD = _build()
-pytestmark = [
-    pytest.mark.skipif(BUILD is None, reason="co-simulation daemons not built"),
-    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
-                       reason="needs root and unshare for a private network namespace"),
-    pytest.mark.timeout(300),
-]
+BUILD = COSIM_BUILD
+pytestmark = cosim_marks(300)
 
 MACHINE = """
 [machine]

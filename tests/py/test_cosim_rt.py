@@ -10,8 +10,6 @@ daemons built (GRIND_BUILD, else build/, else build-lcm/)."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -19,25 +17,13 @@ from pathlib import Path
 
 import pytest
 
+from conftest import COSIM_BUILD, cosim_marks
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _build() -> Path | None:
-    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
-    cands += [ROOT / "build", ROOT / "build-lcm"]
-    for b in cands:
-        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
-            return b
-    return None
-
-
-BUILD = _build()
-pytestmark = [
-    pytest.mark.skipif(BUILD is None, reason="co-simulation daemons not built"),
-    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
-                       reason="needs root and unshare for a private network namespace"),
-    pytest.mark.timeout(120),
-]
+BUILD = COSIM_BUILD
+pytestmark = cosim_marks(120)
 
 # Two strokes of 75 mm on the 57 mm wide workpiece (the default wheel and grid): 15,990
 # steps of dt = 0.12 ms, 8 per 1 ms period, so about 2,000 periods = 2 s at 1 kHz.

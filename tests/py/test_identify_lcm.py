@@ -9,7 +9,6 @@ daemons built (GRIND_BUILD, else build/, else build-lcm/)."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import struct
 import subprocess
@@ -22,25 +21,13 @@ import pytest
 
 from grindtools import cli
 
+from conftest import COSIM_BUILD, cosim_marks
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _build() -> Path | None:
-    cands = [Path(os.environ["GRIND_BUILD"])] if os.environ.get("GRIND_BUILD") else []
-    cands += [ROOT / "build", ROOT / "build-lcm"]
-    for b in cands:
-        if (b / "daemons" / "grind-processd").exists() and (b / "libgrind" / "libgrind.so").exists():
-            return b
-    return None
-
-
-BUILD = _build()
-pytestmark = [
-    pytest.mark.skipif(BUILD is None, reason="co-simulation daemons not built"),
-    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("unshare") is None,
-                       reason="needs root and unshare for a private network namespace"),
-    pytest.mark.timeout(300),
-]
+BUILD = COSIM_BUILD
+pytestmark = cosim_marks(300)
 
 # Table 1 cases (infeed mm, table speed m/min, wheel rpm): 4 distinct chip thicknesses;
 # "c" grinds two infeed levels, so its log holds two passes (ids c/0, c/1).
