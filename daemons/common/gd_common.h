@@ -20,6 +20,12 @@
 #include "grind/grind.h"
 #include "grind/loop.h"
 
+/* Decodes an LCM message of `type` from a handler's buffer into *msg; true only when
+ * the whole datagram is exactly one well-formed message (untrusted input: a short,
+ * long or malformed payload is refused, and the caller counts it). */
+#define GD_DECODE(type, rb, msg) \
+  (type##_decode((rb)->data, 0, (int)(rb)->data_size, (msg)) == (int)(rb)->data_size)
+
 #define GD_CH_AXIS "GRIND_AXIS_STATE"
 #define GD_CH_FORCE "GRIND_PROCESS_FORCE"
 #define GD_CH_STATUS "GRIND_STATUS"

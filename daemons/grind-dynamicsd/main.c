@@ -85,8 +85,7 @@ static int force_valid(const grindmsg_process_force_t* f) {
 static void on_force(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   dynd* d = user;
   grindmsg_process_force_t f;
-  int n = grindmsg_process_force_t_decode(rb->data, 0, (int)rb->data_size, &f);
-  if (n < 0 || (uint32_t)n != rb->data_size) {
+  if (!GD_DECODE(grindmsg_process_force_t, rb, &f)) {
     d->k.rx_bad_decode++;
     return;
   }
@@ -128,8 +127,7 @@ static void on_force(const lcm_recv_buf_t* rb, const char* ch, void* user) {
 static void on_status(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   dynd* d = user;
   grindmsg_daemon_status_t s;
-  int n = grindmsg_daemon_status_t_decode(rb->data, 0, (int)rb->data_size, &s);
-  if (n < 0 || (uint32_t)n != rb->data_size) {
+  if (!GD_DECODE(grindmsg_daemon_status_t, rb, &s)) {
     d->k.rx_bad_decode++;
     return;
   }
@@ -142,8 +140,7 @@ static void on_status(const lcm_recv_buf_t* rb, const char* ch, void* user) {
 static void on_control(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   dynd* d = user;
   grindmsg_run_control_t c;
-  int n = grindmsg_run_control_t_decode(rb->data, 0, (int)rb->data_size, &c);
-  if (n < 0 || (uint32_t)n != rb->data_size) d->k.rx_bad_decode++;
+  if (!GD_DECODE(grindmsg_run_control_t, rb, &c)) d->k.rx_bad_decode++;
   /* Our own STOP comes back through the loopback; others are not acted on. */
 }
 
@@ -191,6 +188,28 @@ static void safe_stop(dynd* d, const grind_pass* pass, int pass_index) {
   if (!isfinite(a.y_m)) a.y_m = 0;
   grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
   d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP;
+}
+
+/* The axis-state message of one step: the pose the process is to see (p), the commanded
+ * one (cmd, for records), the implicit compliance c and the wheel angle at the step's
+ * start.  utime is left for the caller to stamp just before publishing. */
+static grindmsg_axis_state_t axis_message(const dynd* d, int pass_index, const grind_pass* pass,
+                                          const grind_pose* cmd, const grind_pose* p, double c,
+                                          double angle) {
+  grindmsg_axis_state_t a;
+  memset(&a, 0, sizeof a);
+  a.step = d->step;
+  a.pass_index = pass_index;
+  a.datum_z_m = pass->z_m;
+  a.x_m = p->x_m;
+  a.y_m = p->y_m;
+  a.z_m = p->z_m;
+  a.omega_rad_per_s = p->omega_rad_per_s;
+  a.extra_compliance_m_per_N = c;
+  a.wheel_angle_rad = angle;
+  a.cmd_y_m = cmd->y_m;
+  a.cmd_z_m = cmd->z_m;
+  return a;
 }
 
 static void write_row(FILE* rec, const dynd* d, double t, const grind_pose* cmd,
@@ -290,19 +309,8 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
       grind_pass_pose(m, pass, k, &cmd);
       grind_loop_begin(&d->loop, &cmd, &p, &c);
       if (j == 0) {
-        grindmsg_axis_state_t a = {0};
+        grindmsg_axis_state_t a = axis_message(d, ip, pass, &cmd, &p, c, angle);
         a.utime = gd_utime();
-        a.step = d->step;
-        a.pass_index = ip;
-        a.datum_z_m = pass->z_m;
-        a.x_m = p.x_m;
-        a.y_m = p.y_m;
-        a.z_m = p.z_m;
-        a.omega_rad_per_s = p.omega_rad_per_s;
-        a.extra_compliance_m_per_N = c;
-        a.wheel_angle_rad = angle;
-        a.cmd_y_m = cmd.y_m;
-        a.cmd_z_m = cmd.z_m;
         grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
       }
       lrc = grind_loop_end(&d->loop, &raw);
@@ -468,18 +476,7 @@ int main(int argc, char** argv) {
       grind_pass_pose(m, pass, k, &cmd);
       double angle = d.loop.wheel_angle_rad;
       grind_loop_begin(&d.loop, &cmd, &p, &c);
-      grindmsg_axis_state_t a = {0};
-      a.step = d.step;
-      a.pass_index = ip;
-      a.datum_z_m = pass->z_m;
-      a.x_m = p.x_m;
-      a.y_m = p.y_m;
-      a.z_m = p.z_m;
-      a.omega_rad_per_s = p.omega_rad_per_s;
-      a.extra_compliance_m_per_N = c;
-      a.wheel_angle_rad = angle;
-      a.cmd_y_m = cmd.y_m;
-      a.cmd_z_m = cmd.z_m;
+      grindmsg_axis_state_t a = axis_message(&d, ip, pass, &cmd, &p, c, angle);
       d.have_force = 0;
       double sent = gd_mono_s(), first = sent;
       a.utime = gd_utime();

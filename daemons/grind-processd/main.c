@@ -134,8 +134,7 @@ static int64_t period_after(const procd* d, int64_t s) {
 static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   procd* d = user;
   grindmsg_axis_state_t a;
-  int n = grindmsg_axis_state_t_decode(rb->data, 0, (int)rb->data_size, &a);
-  if (n < 0 || (uint32_t)n != rb->data_size) {
+  if (!GD_DECODE(grindmsg_axis_state_t, rb, &a)) {
     d->k.rx_bad_decode++;
     return;
   }
@@ -214,8 +213,7 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
 static void on_control(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   procd* d = user;
   grindmsg_run_control_t c;
-  int n = grindmsg_run_control_t_decode(rb->data, 0, (int)rb->data_size, &c);
-  if (n < 0 || (uint32_t)n != rb->data_size) {
+  if (!GD_DECODE(grindmsg_run_control_t, rb, &c)) {
     d->k.rx_bad_decode++;
     return;
   }
@@ -236,8 +234,7 @@ static void on_control(const lcm_recv_buf_t* rb, const char* ch, void* user) {
 static void on_status(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   procd* d = user;
   grindmsg_daemon_status_t s;
-  int n = grindmsg_daemon_status_t_decode(rb->data, 0, (int)rb->data_size, &s);
-  if (n < 0 || (uint32_t)n != rb->data_size) {
+  if (!GD_DECODE(grindmsg_daemon_status_t, rb, &s)) {
     d->k.rx_bad_decode++;
     return;
   }
