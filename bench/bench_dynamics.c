@@ -23,6 +23,7 @@
 #include <time.h>
 
 #include "grind/dynamics.h"
+#include "bench_util.h"
 
 #ifndef GRIND_BENCH_BUILD
 #define GRIND_BENCH_BUILD "unknown build"
@@ -32,11 +33,6 @@
 
 static const double DT = 1.2e-4;   /* dy / Vw: 1e-5 m / (5/60 m/s) */
 
-static double now_s(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 typedef struct row {
   const char* model;

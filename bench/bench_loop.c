@@ -20,13 +20,9 @@
 
 #include "grind/dynamics.h"
 #include "grind/grind.h"
+#include "bench_util.h"
 #include "grind/loop.h"
 
-static double now_s(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 /* Runs the first `steps` steps of the pass (from its start) and returns wall seconds. */
 static double run(const grind_model* m, grind_state* s, grind_dyn* d, int unbalance,
@@ -59,13 +55,10 @@ int main(int argc, char** argv) {
     }
   }
   grind_config c;
-  grind_config_default(&c);
-  c.workpiece_width_m = 0.057;
   grind_model m;
+  grind_state* s;
+  if (reference_cut(&c, &m, &s)) return 1;
   char err[512];
-  if (grind_model_make(&c, &m, err, sizeof err)) { fprintf(stderr, "%s\n", err); return 1; }
-  grind_state* s = grind_state_make(&m, err, sizeof err);
-  if (!s) { fprintf(stderr, "%s\n", err); return 1; }
   grind_pass pass = {0, -1e-5, 5.0 / 60, 1322 * 2 * M_PI / 60, 1};
   const int64_t n = grind_pass_steps(&m, &pass);
 

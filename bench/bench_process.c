@@ -22,6 +22,7 @@
 #include <time.h>
 
 #include "grind/grind.h"
+#include "bench_util.h"
 
 #ifndef GRIND_BENCH_BUILD
 #define GRIND_BENCH_BUILD "unknown build"
@@ -48,11 +49,6 @@ typedef struct bench_result {
   int failed;
 } bench_result;
 
-static double now_s(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static int cmp_double(const void* a, const void* b) {
   double x = *(const double*)a, y = *(const double*)b;

@@ -27,6 +27,7 @@
 #include <time.h>
 
 #include "grind/grind.h"
+#include "bench_util.h"
 
 static int64_t mono_ns(void) {
   struct timespec t;
@@ -115,13 +116,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   grind_config c;
-  grind_config_default(&c);
-  c.workpiece_width_m = 0.057;
   grind_model m;
-  char err[512];
-  if (grind_model_make(&c, &m, err, sizeof err)) { fprintf(stderr, "%s\n", err); return 1; }
-  grind_state* s = grind_state_make(&m, err, sizeof err);
-  if (!s) { fprintf(stderr, "%s\n", err); return 1; }
+  grind_state* s;
+  if (reference_cut(&c, &m, &s)) return 1;
   int64_t period_ns = (int64_t)(period_us * 1e3);
   int64_t nsub = (int64_t)floor(1e-6 * period_us / c.dt_s + 0.5);
   if (nsub < 1) nsub = 1;

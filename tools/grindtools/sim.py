@@ -199,10 +199,11 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     chunk = 50_000
     t = 0.0
     vdt = si["table_speed_m_per_s"] * si["dt_s"]
+    after = proc.heights()  # the surface each stroke starts from (heights are absolute)
     try:
         for s, p, n in jobs:
             proc.rebase(p.z_m)  # keep the float heights small near the cut
-            before = proc.heights()
+            before = after
             rec_pass = np.empty((n, len(native.REC_COLS)), dtype=np.float64)
             for k in range(0, n, chunk):
                 k1 = min(n, k + chunk)
