@@ -47,12 +47,17 @@ run_cmake() { # $1: shared | static
   say "run ($kind)"
   "$bdir/grind_downstream" || die "downstream program ($kind) failed"
   if [ "$kind" = static ]; then
-    if readelf -d "$bdir/grind_downstream" | grep -q 'NEEDED.*libgrind'; then
+    # (capture first: with pipefail, grep -q quitting early would SIGPIPE the writer)
+    local dyn
+    dyn=$(readelf -d "$bdir/grind_downstream")
+    if grep -q 'NEEDED.*libgrind' <<<"$dyn"; then
       die "the grind::grind_static build still needs libgrind.so"
     fi
   else
-    ldd "$bdir/grind_downstream" | grep -q "$prefix/$libdir/libgrind.so" ||
-      die "the shared build does not load libgrind from $prefix: $(ldd "$bdir/grind_downstream")"
+    local deps
+    deps=$(ldd "$bdir/grind_downstream")
+    grep -q "$prefix/$libdir/libgrind.so" <<<"$deps" ||
+      die "the shared build does not load libgrind from $prefix: $deps"
   fi
 }
 
