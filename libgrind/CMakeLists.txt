@@ -3,6 +3,7 @@
 set(GRIND_SOURCES
   src/model.c
   src/zbuffer.c
+  src/checkpoint.c
   src/engage.c
   src/force.c
   src/filter.c

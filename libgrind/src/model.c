@@ -21,6 +21,7 @@ const char* grind_strerror(int code) {
     case GRIND_ENOMEM: return "out of memory";
     case GRIND_ERANGE: return "out of range";
     case GRIND_ENUMERIC: return "non-finite value in the step";
+    case GRIND_EIO: return "file error or invalid checkpoint";
     default: return "unknown error";
   }
 }

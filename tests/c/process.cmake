@@ -12,6 +12,7 @@ set(GRIND_PROCESS_TESTS
   model       # validation messages, state copy and reset
   zbuffer     # rebase keeps heights and forces
   programme   # pass kinematics, grind_pass_run records
+  checkpoint  # write, read back, resume bit for bit; damaged files refused
 )
 
 foreach(name ${GRIND_PROCESS_TESTS})

@@ -117,6 +117,12 @@ def _find_library() -> Path:
                      + "); build it first with ./grind build")
 
 
+class CheckpointInfo(C.Structure):
+    """grind_checkpoint_info: where the run resumes, and the run configuration's hash."""
+    _fields_ = [("step", C.c_int64), ("pass_index", C.c_int32), ("reserved", C.c_int32),
+                ("tag", C.c_uint64)]
+
+
 def _load() -> C.CDLL:
     lib = C.CDLL(str(_find_library()))
     P = C.POINTER
@@ -141,6 +147,10 @@ def _load() -> C.CDLL:
         "grind_sizeof_model": (C.c_size_t, []),
         "grind_sizeof_state": (C.c_size_t, []),
         "grind_record_ncols": (C.c_size_t, []),
+        "grind_checkpoint_read": (C.c_int, [P(Model), P(State), P(CheckpointInfo), C.c_char_p,
+                                            C.c_char_p, C.c_size_t]),
+        "grind_checkpoint_write": (C.c_int, [P(Model), P(State), P(CheckpointInfo), C.c_char_p,
+                                             C.c_char_p, C.c_size_t]),
     }
     for name, (res, args) in sig.items():
         fn = getattr(lib, name)
@@ -219,6 +229,26 @@ class Process:
         lib().grind_zbuffer_heights(C.byref(m), self._state,
                                     out.ctypes.data_as(C.POINTER(C.c_double)))
         return out
+
+    def read_checkpoint(self, path: str | Path) -> CheckpointInfo:
+        """Loads a checkpoint (grind_checkpoint_read) into this state; GrindError with the
+        library's message (naming the file) when it is damaged or made for another grid."""
+        info = CheckpointInfo()
+        err = C.create_string_buffer(1024)
+        rc = lib().grind_checkpoint_read(C.byref(self.model), self._state, C.byref(info),
+                                         str(path).encode(), err, len(err))
+        if rc != 0:
+            raise GrindError(err.value.decode())
+        return info
+
+    def write_checkpoint(self, path: str | Path, step: int = 0, pass_index: int = 0,
+                         tag: int = 0) -> None:
+        info = CheckpointInfo(step=step, pass_index=pass_index, tag=tag)
+        err = C.create_string_buffer(1024)
+        rc = lib().grind_checkpoint_write(C.byref(self.model), self._state, C.byref(info),
+                                          str(path).encode(), err, len(err))
+        if rc != 0:
+            raise GrindError(err.value.decode())
 
     def removed_volume_m3(self) -> float:
         return float(lib().grind_zbuffer_removed_volume(C.byref(self.model), self._state))

@@ -51,6 +51,7 @@ enum grind_error {
   GRIND_ENOMEM = -2,    /* allocation failed, or the grid is larger than the memory cap */
   GRIND_ERANGE = -3,    /* a pose or step index is outside what the model covers */
   GRIND_ENUMERIC = -4,  /* a non-finite value appeared in the step; the step was not applied */
+  GRIND_EIO = -5,       /* a file could not be written or read, or is not a valid checkpoint */
 };
 
 /* A static English description of a grind_error code ("unknown error" for others). */
@@ -206,6 +207,36 @@ GRIND_API void grind_state_free(grind_state* s);
 GRIND_API void grind_state_reset(const grind_model* m, grind_state* s);
 /* Copies the changing parts of src into dst (both made for m): a checkpoint. */
 GRIND_API void grind_state_copy(const grind_model* m, grind_state* dst, const grind_state* src);
+
+/* Checkpoints: the changing part of a state (what grind_state_copy copies: the z-buffer,
+ * its datum, the filter and warm-start memory, the counters) in a file, so that a run can
+ * resume on the same surface after its process died (grind-processd --resume).  Resuming
+ * from a checkpoint and stepping on gives the same numbers, bit for bit, as the run that
+ * wrote it.  The caller's position (the step and stroke to resume at) and a tag (the run
+ * configuration's hash) travel in the header.  Format (native byte order, marked; all
+ * little-endian on the machines we ship for): a 128-byte header (magic "GRINDCKP",
+ * version, byte-order mark, nx, ny, dx, dy, the info), the scalars, nx*ny float heights,
+ * and a 64-bit FNV-1a checksum of everything before it. */
+typedef struct grind_checkpoint_info {
+  int64_t step;        /* the caller's: e.g. the global step the run resumes at */
+  int32_t pass_index;  /* the caller's: e.g. the stroke the run resumes at */
+  int32_t reserved;
+  uint64_t tag;        /* the caller's: e.g. the run configuration's hash */
+} grind_checkpoint_info;
+
+/* Writes s to path atomically (path.tmp, fsync, rename: an existing checkpoint survives a
+ * failed or interrupted write).  Allocates nothing and uses only POSIX file calls, so a
+ * forked child may call it.  GRIND_EIO with a message naming the file on failure. */
+GRIND_API int grind_checkpoint_write(const grind_model* m, const grind_state* s,
+                                     const grind_checkpoint_info* info, const char* path,
+                                     char* err, size_t errsz);
+/* Reads a checkpoint into s (made for m) and its header into *info (may be NULL).  The
+ * file must be complete, uncorrupted (checksum), finite and made for the same grid (nx,
+ * ny, dx, dy); otherwise GRIND_EIO (GRIND_ENOMEM) with a message naming the file and what
+ * is wrong, and s is unchanged. */
+GRIND_API int grind_checkpoint_read(const grind_model* m, grind_state* s,
+                                    grind_checkpoint_info* info, const char* path,
+                                    char* err, size_t errsz);
 
 /* Moves the datum to new_datum_m, rewriting the heights relative to it, so that the
  * heights near the wheel stay small (keeps single precision sharp over deep programmes). */
