@@ -20,6 +20,12 @@
 
 #include "grindmsg_daemon_status_t.h"
 
+#ifdef SCHED_RESET_ON_FORK
+#define GD_SCHED_RESET_ON_FORK SCHED_RESET_ON_FORK
+#else
+#define GD_SCHED_RESET_ON_FORK 0x40000000 /* Linux's value (sched.h hides it without _GNU_SOURCE) */
+#endif
+
 static void errf(char* err, size_t errsz, const char* fmt, ...) {
   if (!err || !errsz) return;
   va_list ap;
@@ -490,7 +496,9 @@ int gd_rt_setup(const char* name, int prio) {
   struct sched_param sp;
   memset(&sp, 0, sizeof sp);
   sp.sched_priority = prio;
-  if (sched_setscheduler(0, SCHED_FIFO, &sp) == 0) got |= 2;
+  /* SCHED_RESET_ON_FORK: a child (grind-processd's checkpoint writer) runs SCHED_OTHER and
+   * cannot starve the loop that forked it. */
+  if (sched_setscheduler(0, SCHED_FIFO | GD_SCHED_RESET_ON_FORK, &sp) == 0) got |= 2;
   else fprintf(stderr, "%s: warning: SCHED_FIFO not permitted (%s): running SCHED_OTHER\n",
                name, strerror(errno));
   return got;

@@ -22,6 +22,13 @@
  * period's first step; without a fresh force for more than H periods: safe stop (feed
  * hold, wheel retract), exit 3.  The policy is in docs/cosim.md.
  *
+ * A restarted process daemon (grind-processd --resume) announces a run_control_t RESUME
+ * with the first step of the stroke of its newest surface checkpoint.  This daemon keeps
+ * a snapshot of its own changing state (loop, structure, record length) at every stroke
+ * start, rolls back to the one of that step, truncates its record and goes on from there
+ * (once per process-daemon session): in lockstep the run then ends bit for bit as if
+ * nothing had happened.  The restart must come within --peer-timeout-s.
+ *
  * Records: one row of GRIND_REC_NCOLS doubles per step (as grind_loop_run_pass writes
  * them) to --record FILE, buffered.  At the end: a run_control_t STOP (so that the
  * process daemon writes its surface and exits), the final status (--status-out).
@@ -71,7 +78,24 @@ typedef struct dynd {
   int slot_new;
   int64_t rt_periods;
   grindmsg_process_force_t slot; /* latest accepted, copied by the handler */
+
+  /* resume after a process-daemon restart */
+  const int64_t* pass_start;    /* global first step of each stroke */
+  int npasses;
+  int64_t resume_req;           /* the step a RESUME asked for, -1 none */
+  int64_t resume_session, last_resume_session;
+  int64_t rollbacks, steps_redone;
 } dynd;
+
+/* The changing state at a stroke's start, for the rollback on RESUME. */
+typedef struct stroke_snap {
+  int valid;
+  grind_loop loop;              /* whole struct: the borrowed pointers are the same */
+  double* x;                    /* structure state */
+  int64_t rows;                 /* records written before the stroke */
+  double t0;
+  int64_t step;
+} stroke_snap;
 
 static int force_valid(const grindmsg_process_force_t* f) {
   if (!gd_all_finite(f->out, 9) || !gd_all_finite(f->raw, 9) || !isfinite(f->removed_m3))
@@ -140,8 +164,28 @@ static void on_status(const lcm_recv_buf_t* rb, const char* ch, void* user) {
 static void on_control(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   dynd* d = user;
   grindmsg_run_control_t c;
-  if (!GD_DECODE(grindmsg_run_control_t, rb, &c)) d->k.rx_bad_decode++;
-  /* Our own STOP comes back through the loopback; others are not acted on. */
+  if (!GD_DECODE(grindmsg_run_control_t, rb, &c)) {
+    d->k.rx_bad_decode++;
+    return;
+  }
+  /* Our own STOP comes back through the loopback; of the others only a restarted process
+   * daemon's RESUME is acted on: this run's hash, a new session, a stroke's first step not
+   * ahead of us (the loop rolls back to it). */
+  if (c.command != GRINDMSG_RUN_CONTROL_T_CMD_RESUME) return;
+  if ((uint64_t)c.config_hash != d->config_hash || c.step < 0 || c.step > d->step) {
+    d->k.rx_bad_value++;
+    return;
+  }
+  int ok = 0;
+  for (int i = 0; i < d->npasses && !ok; i++) ok = d->pass_start[i] == c.step;
+  if (!ok) {
+    d->k.rx_bad_value++;
+    return;
+  }
+  if (c.session == d->last_resume_session) return; /* a repeat of one already honoured */
+  d->k.rx_ok++;
+  d->resume_req = c.step;
+  d->resume_session = c.session;
 }
 
 static void status_if_due(dynd* d) {
@@ -409,6 +453,16 @@ int main(int argc, char** argv) {
   }
   d.config_hash = conf.hash;
   gd_conf_free(&conf);
+  int64_t* pass_start = calloc((size_t)npasses + 1, sizeof *pass_start);
+  if (!pass_start) {
+    fprintf(stderr, NAME ": error: out of memory\n");
+    return 3;
+  }
+  for (int i = 0; i < npasses; i++)
+    pass_start[i + 1] = pass_start[i] + grind_pass_steps(&d.model, &passes[i]);
+  d.pass_start = pass_start;
+  d.npasses = npasses;
+  d.resume_req = -1;
   FILE* rec = NULL;
   if (record && !(rec = fopen(record, "wb"))) {
     fprintf(stderr, NAME ": error: cannot write %s: %s\n", record, strerror(errno));
@@ -465,81 +519,129 @@ int main(int argc, char** argv) {
     if (rc == 1) rc = 0; /* a signal: handled below as an interruption */
     d.k.deadline_misses = rt.misses;
   }
+  /* Lockstep: stroke ip, step k of it; a stroke's start snapshots what a RESUME rolls
+   * back to. */
   double t0 = 0;
-  double row[GRIND_REC_NCOLS];
-  for (ip = d.rt ? ip : 0; !d.rt && ip < npasses && d.peer_seen && rc == 0 && !d.interrupted; ip++) {
+  int64_t k = 0, rows = 0;
+  int ns = d.mach.dyn ? grind_dyn_nstates(d.mach.dyn) : 0;
+  stroke_snap* snaps = calloc((size_t)npasses + 1, sizeof *snaps);
+  for (int i = 0; snaps && i < npasses; i++)
+    if (ns > 0 && !(snaps[i].x = malloc((size_t)ns * sizeof(double)))) {
+      fprintf(stderr, NAME ": error: out of memory\n");
+      return 3;
+    }
+  if (!snaps) {
+    fprintf(stderr, NAME ": error: out of memory\n");
+    return 3;
+  }
+  for (ip = d.rt ? ip : 0; !d.rt && ip < npasses && d.peer_seen && rc == 0 && !d.interrupted;) {
     const grind_pass* pass = &passes[ip];
     int64_t n = grind_pass_steps(m, pass);
-    for (int64_t k = 0; k < n; k++) {
-      grind_pose cmd, p;
-      double c;
-      grind_pass_pose(m, pass, k, &cmd);
-      double angle = d.loop.wheel_angle_rad;
-      grind_loop_begin(&d.loop, &cmd, &p, &c);
-      grindmsg_axis_state_t a = axis_message(&d, ip, pass, &cmd, &p, c, angle);
-      d.have_force = 0;
-      double sent = gd_mono_s(), first = sent;
-      a.utime = gd_utime();
-      grindmsg_axis_state_t_publish(d.lcm, GD_CH_AXIS, &a);
-      while (!d.have_force) {
-        status_if_due(&d);
-        double now = gd_mono_s();
-        if (now - first > peer_timeout_s) {
-          snprintf(d.message, sizeof d.message,
-                   "no process force for step %lld within %g s: peer lost, safe stop",
-                   (long long)d.step, peer_timeout_s);
-          rc = 3;
-          break;
-        }
-        if (now - sent > 1e-3 * retransmit_ms) {
-          a.utime = gd_utime();
-          grindmsg_axis_state_t_publish(d.lcm, GD_CH_AXIS, &a);
-          d.k.tx_retransmit++;
-          sent = now;
-        }
-        if (pump(&d, 1e-3 * retransmit_ms) < 0) break;
-      }
-      if (!d.have_force) break;
-      if (d.force.status < 0) {
-        snprintf(d.message, sizeof d.message, "the process refused step %lld: %s",
-                 (long long)d.step, grind_strerror(d.force.status));
-        rc = 4;
-        break;
-      }
-      grind_output raw = {d.force.raw[0], d.force.raw[1], d.force.raw[2], d.force.raw[3],
-                          d.force.raw[4], d.force.raw[5], d.force.raw[6], d.force.raw[7],
-                          d.force.raw[8]};
-      int lrc = grind_loop_end(&d.loop, &raw);
-      if (rec) { /* the columns grind_loop_run_pass records */
-        const double* out = d.force.out;
-        row[GRIND_REC_T] = t0 + (double)k * m->cfg.dt_s;
-        row[GRIND_REC_Y] = cmd.y_m;
-        row[GRIND_REC_Z] = cmd.z_m;
-        row[GRIND_REC_FN] = out[0];
-        row[GRIND_REC_FT] = out[1];
-        row[GRIND_REC_FX] = out[2];
-        row[GRIND_REC_FY] = out[3];
-        row[GRIND_REC_FZ] = out[4];
-        row[GRIND_REC_TORQUE] = out[5];
-        row[GRIND_REC_MRR] = out[6];
-        row[GRIND_REC_CELLS] = out[8];
-        row[GRIND_REC_DEFLECTION] = out[7];
-        row[GRIND_REC_FN_RAW] = d.force.raw[0];
-        row[GRIND_REC_FT_RAW] = d.force.raw[1];
-        row[GRIND_REC_DISP_Y] = d.loop.out.disp_y_m;
-        row[GRIND_REC_DISP_Z] = d.loop.out.disp_z_m;
-        fwrite(row, sizeof row, 1, rec);
-      }
-      d.step++;
-      if (lrc < 0) {
-        snprintf(d.message, sizeof d.message, "the structure diverged at step %lld "
-                 "(machine.diverge_limit_mm): the coupling went unstable", (long long)d.step - 1);
-        rc = 4;
-        break;
-      }
+    if (k == 0) {
+      stroke_snap* sn = &snaps[ip];
+      sn->valid = 1;
+      sn->loop = d.loop;
+      if (ns > 0) grind_dyn_get_state(d.mach.dyn, sn->x);
+      sn->rows = rows;
+      sn->t0 = t0;
+      sn->step = d.step;
     }
-    if (rc == 0 && !d.interrupted) t0 += (double)n * m->cfg.dt_s;
+    grind_pose cmd, p;
+    double c;
+    grind_pass_pose(m, pass, k, &cmd);
+    double angle = d.loop.wheel_angle_rad;
+    grind_loop_begin(&d.loop, &cmd, &p, &c);
+    grindmsg_axis_state_t a = axis_message(&d, ip, pass, &cmd, &p, c, angle);
+    d.have_force = 0;
+    double sent = gd_mono_s(), first = sent;
+    a.utime = gd_utime();
+    grindmsg_axis_state_t_publish(d.lcm, GD_CH_AXIS, &a);
+    while (!d.have_force && d.resume_req < 0) {
+      status_if_due(&d);
+      double now = gd_mono_s();
+      if (now - first > peer_timeout_s) {
+        snprintf(d.message, sizeof d.message,
+                 "no process force for step %lld within %g s: peer lost, safe stop",
+                 (long long)d.step, peer_timeout_s);
+        rc = 3;
+        break;
+      }
+      if (now - sent > 1e-3 * retransmit_ms) {
+        a.utime = gd_utime();
+        grindmsg_axis_state_t_publish(d.lcm, GD_CH_AXIS, &a);
+        d.k.tx_retransmit++;
+        sent = now;
+      }
+      if (pump(&d, 1e-3 * retransmit_ms) < 0) break;
+    }
+    if (d.resume_req >= 0) { /* a restarted process daemon: back to its checkpoint's stroke */
+      int target = -1;
+      for (int i = 0; i <= ip; i++)
+        if (snaps[i].valid && snaps[i].step == d.resume_req) target = i;
+      d.last_resume_session = d.resume_session;
+      d.resume_req = -1;
+      if (target < 0) { /* cannot happen: on_control checked it is a stroke start */
+        d.k.rx_bad_value++;
+        continue;
+      }
+      stroke_snap* sn = &snaps[target];
+      d.loop = sn->loop;
+      if (ns > 0 && grind_dyn_set_state(d.mach.dyn, sn->x) < 0) {
+        snprintf(d.message, sizeof d.message, "rollback to stroke %d failed", target);
+        rc = 4;
+        break;
+      }
+      if (rec && (fflush(rec) != 0 ||
+                  ftruncate(fileno(rec), (off_t)(sn->rows * (int64_t)(GRIND_REC_NCOLS * sizeof(double)))) != 0 ||
+                  fseek(rec, 0, SEEK_END) != 0)) {
+        snprintf(d.message, sizeof d.message, "rollback: cannot truncate the record: %s",
+                 strerror(errno));
+        rc = 4;
+        break;
+      }
+      d.rollbacks++;
+      d.steps_redone += d.step - sn->step;
+      fprintf(stderr, NAME ": the process daemon resumed from its checkpoint of stroke %d: "
+              "rolled back from step %lld to %lld\n", target, (long long)d.step,
+              (long long)sn->step);
+      rows = sn->rows;
+      t0 = sn->t0;
+      d.step = sn->step;
+      ip = target;
+      k = 0;
+      continue;
+    }
+    if (!d.have_force) break;
+    if (d.force.status < 0) {
+      snprintf(d.message, sizeof d.message, "the process refused step %lld: %s",
+               (long long)d.step, grind_strerror(d.force.status));
+      rc = 4;
+      break;
+    }
+    grind_output raw = {d.force.raw[0], d.force.raw[1], d.force.raw[2], d.force.raw[3],
+                        d.force.raw[4], d.force.raw[5], d.force.raw[6], d.force.raw[7],
+                        d.force.raw[8]};
+    int lrc = grind_loop_end(&d.loop, &raw);
+    if (rec) { /* the columns grind_loop_run_pass records */
+      write_row(rec, &d, t0 + (double)k * m->cfg.dt_s, &cmd, &d.force);
+      rows++;
+    }
+    d.step++;
+    if (lrc < 0) {
+      snprintf(d.message, sizeof d.message, "the structure diverged at step %lld "
+               "(machine.diverge_limit_mm): the coupling went unstable", (long long)d.step - 1);
+      rc = 4;
+      break;
+    }
+    if (++k == n) {
+      t0 += (double)n * m->cfg.dt_s;
+      k = 0;
+      ip++;
+    }
   }
+  if (!d.rt && ip < npasses && (rc != 0 || d.interrupted)) ip++; /* strokes begun */
+  for (int i = 0; i < npasses; i++) free(snaps[i].x);
+  free(snaps);
   if (rc != 0 || d.interrupted) {
     safe_stop(&d, &passes[ip > 0 ? ip - 1 : 0], ip > 0 ? ip - 1 : 0);
     if (rc != 0 && d.state_code != GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP)
@@ -554,7 +656,7 @@ int main(int argc, char** argv) {
   }
   /* End of the run: tell the process daemon to flush its surface and exit. */
   grindmsg_run_control_t stop = {gd_utime(), d.step - 1, GRINDMSG_RUN_CONTROL_T_CMD_STOP,
-                                 (int64_t)d.config_hash};
+                                 (int64_t)d.config_hash, 0};
   grindmsg_run_control_t_publish(d.lcm, GD_CH_CONTROL, &stop);
   gd_notify("STOPPING=1");
   if (rec && fclose(rec) != 0) rc = rc ? rc : 1;
@@ -566,9 +668,10 @@ int main(int argc, char** argv) {
     char extra[1600];
     int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"steps\": %lld,\n  \"passes\": %d,\n"
-             "  \"dyn_failures\": %lld,\n  \"exit_status\": %d,\n  \"mode\": \"%s\"",
+             "  \"dyn_failures\": %lld,\n  \"exit_status\": %d,\n  \"mode\": \"%s\",\n"
+             "  \"rollbacks\": %lld,\n  \"steps_redone\": %lld",
              d.interrupted ? "true" : "false", (long long)d.step, ip, (long long)ds.failures, rc,
-             mode);
+             mode, (long long)d.rollbacks, (long long)d.steps_redone);
     if (d.rt && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
                ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
@@ -583,5 +686,6 @@ int main(int argc, char** argv) {
   lcm_destroy(d.lcm);
   grind_dyn_free(d.mach.dyn);
   free(passes);
+  free(pass_start);
   return rc;
 }

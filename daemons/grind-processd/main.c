@@ -21,6 +21,18 @@
  * period; without a fresh axis state it holds the last one for at most H periods, then
  * stops cutting (safe stop, exit 3).  The policy is in docs/cosim.md.
  *
+ * Surface checkpoints (--checkpoint-dir DIR): at the start of every stroke, before its
+ * rebase, the whole process state goes to DIR/stroke-NNNN.ckpt (grind_checkpoint_write:
+ * atomic, checksummed); the newest --keep-checkpoints are kept (0: all, which the
+ * co-simulation front end uses for its per-stroke surfaces).  In lockstep the write is
+ * inline; in real-time mode a forked child writes a copy-on-write image while the loop
+ * goes on (a checkpoint still being written when the next is due is skipped, counted).
+ * A daemon started with --resume loads the newest checkpoint in DIR (it must carry this
+ * run configuration's hash) and announces a run_control_t RESUME with the stroke's first
+ * step until the dynamics daemon, which keeps a snapshot of its own state at every
+ * stroke start, rolls back to it and sends that step: the run goes on on the same
+ * surface, and in lockstep ends bit for bit as an uninterrupted one.
+ *
  * Shutdown (SIGINT, SIGTERM or a run_control_t STOP with the run's config hash): the
  * surface is written (--surface-out), the final status too (--status-out), then exit 0.
  */
@@ -31,7 +43,11 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
+#include <signal.h>
 #include <sys/select.h>
+#include <sys/types.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "gd_common.h"
@@ -83,7 +99,113 @@ typedef struct procd {
   int state_code;
   gd_counters k;
   char message[200];
+
+  /* surface checkpoints (--checkpoint-dir) and resume (--resume) */
+  const char* ckpt_dir;          /* NULL: none */
+  int ckpt_keep;                 /* newest kept; 0: all */
+  int64_t ckpt_written, ckpt_failed, ckpt_skipped;
+  int ckpt_last_pass;            /* stroke of the newest checkpoint written, -1 none */
+  pid_t ckpt_child;              /* real time: the child writing one, 0 none */
+  int ckpt_child_pass;
+  int64_t ckpt_fork_ns_max;
+  int64_t session;               /* this incarnation (run_control_t.session) */
+  int resuming;                  /* announcing RESUME until the resume step arrives */
+  int64_t resume_step;           /* first step after the resumed checkpoint (0 fresh) */
+  int resume_pass;
+  char resumed_from[600];        /* the checkpoint loaded, "" when started fresh */
 } procd;
+
+static void ckpt_path(char* buf, size_t n, const char* dir, int pass) {
+  snprintf(buf, n, "%s/stroke-%04d.ckpt", dir, pass);
+}
+
+/* Writes the checkpoint of stroke `pass` (the state it starts from) and removes the one
+ * that falls out of the kept window; 0 or -1 with a message on stderr. */
+static int ckpt_write_now(const procd* d, int64_t step, int pass) {
+  char path[600], err[800];
+  ckpt_path(path, sizeof path, d->ckpt_dir, pass);
+  grind_checkpoint_info info = {step, pass, 0, d->config_hash};
+  if (grind_checkpoint_write(&d->model, d->state, &info, path, err, sizeof err) < 0) {
+    fprintf(stderr, "grind-processd: warning: checkpoint not written: %s\n", err);
+    return -1;
+  }
+  if (d->ckpt_keep > 0 && pass - d->ckpt_keep >= 0) {
+    ckpt_path(path, sizeof path, d->ckpt_dir, pass - d->ckpt_keep);
+    unlink(path);
+  }
+  return 0;
+}
+
+/* Real time: collects a finished checkpoint child (non-blocking unless wait). */
+static void ckpt_reap(procd* d, int wait) {
+  if (d->ckpt_child <= 0) return;
+  int st;
+  pid_t r = waitpid(d->ckpt_child, &st, wait ? 0 : WNOHANG);
+  if (r == 0) return;
+  if (r == d->ckpt_child && WIFEXITED(st) && WEXITSTATUS(st) == 0) {
+    d->ckpt_written++;
+    d->ckpt_last_pass = d->ckpt_child_pass;
+  } else {
+    d->ckpt_failed++;
+  }
+  d->ckpt_child = 0;
+}
+
+/* The checkpoint at the start of stroke `pass` (first global step `step`). */
+static void checkpoint(procd* d, int64_t step, int pass) {
+  if (!d->ckpt_dir) return;
+  if (!d->rt) {
+    if (ckpt_write_now(d, step, pass) == 0) {
+      d->ckpt_written++;
+      d->ckpt_last_pass = pass;
+    } else {
+      d->ckpt_failed++;
+    }
+    return;
+  }
+  ckpt_reap(d, 0);
+  if (d->ckpt_child > 0) { /* the previous one is still being written */
+    d->ckpt_skipped++;
+    return;
+  }
+  int64_t t0 = gd_mono_ns();
+  pid_t c = fork();
+  if (c == 0) { /* the child: SCHED_OTHER (SCHED_RESET_ON_FORK), no LCM, only file calls */
+    _exit(ckpt_write_now(d, step, pass) == 0 ? 0 : 1);
+  }
+  int64_t dt = gd_mono_ns() - t0;
+  if (dt > d->ckpt_fork_ns_max) d->ckpt_fork_ns_max = dt;
+  if (c < 0) {
+    d->ckpt_failed++;
+    return;
+  }
+  d->ckpt_child = c;
+  d->ckpt_child_pass = pass;
+}
+
+/* --resume: the newest stroke-NNNN.ckpt in dir, or "" (-1) when there is none. */
+static int ckpt_newest(const char* dir, char* path, size_t n) {
+  DIR* dp = opendir(dir);
+  if (!dp) return -1;
+  int best = -1;
+  struct dirent* e;
+  while ((e = readdir(dp))) {
+    const char* nm = e->d_name;
+    if (strncmp(nm, "stroke-", 7) != 0 || nm[7] < '0' || nm[7] > '9') continue;
+    char* end;
+    long k = strtol(nm + 7, &end, 10);
+    if (strcmp(end, ".ckpt") == 0 && k > best && k < 1000000) best = (int)k;
+  }
+  closedir(dp);
+  if (best >= 0) ckpt_path(path, n, dir, best);
+  return best;
+}
+
+static void announce_resume(procd* d) {
+  grindmsg_run_control_t c = {gd_utime(), d->resume_step, GRINDMSG_RUN_CONTROL_T_CMD_RESUME,
+                              (int64_t)d->config_hash, d->session};
+  grindmsg_run_control_t_publish(d->lcm, GD_CH_CONTROL, &c);
+}
 
 static void publish_force(procd* d) {
   d->last.utime = gd_utime();
@@ -149,7 +271,7 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
       d->k.rx_bad_value++;
       return;
     }
-    if (a.step > (d->rt_periods + 100) * d->nsub) { /* ahead of any real peer */
+    if (a.step > d->resume_step + (d->rt_periods + 100) * d->nsub) { /* ahead of any peer */
       d->k.rx_bad_step++;
       return;
     }
@@ -165,6 +287,7 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
       for (int64_t e = period_after(d, d->last_rx_step); e < a.step; e = period_after(d, e))
         d->k.lost++;
     d->k.rx_ok++;
+    d->resuming = 0;
     d->have_rx = 1;
     d->last_rx_step = a.step;
     d->slot = a;
@@ -181,7 +304,9 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
     return;
   }
   d->k.rx_ok++;
+  d->resuming = 0; /* the dynamics daemon is where the checkpoint is */
   if (a.pass_index != d->cur_pass) { /* a new stroke: sim.py's proc.rebase(p.z_m) */
+    checkpoint(d, a.step, a.pass_index);
     grind_zbuffer_rebase(&d->model, d->state, a.datum_z_m);
     d->cur_pass = a.pass_index;
   }
@@ -217,6 +342,8 @@ static void on_control(const lcm_recv_buf_t* rb, const char* ch, void* user) {
     d->k.rx_bad_decode++;
     return;
   }
+  if (c.command == GRINDMSG_RUN_CONTROL_T_CMD_RESUME && c.session == d->session)
+    return; /* our own announcement, back through the loopback */
   if ((uint64_t)c.config_hash != d->config_hash ||
       (c.command != GRINDMSG_RUN_CONTROL_T_CMD_STOP && c.command != GRINDMSG_RUN_CONTROL_T_CMD_START &&
        c.command != GRINDMSG_RUN_CONTROL_T_CMD_RESET)) {
@@ -301,7 +428,7 @@ static void rt_safe_stop(procd* d, const char* why) {
  * Returns 1 on a signal, 0 otherwise. */
 static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
   int lfd = lcm_get_fileno(d->lcm);
-  double status_period = 1.0 / status_hz, next_status = 0;
+  double status_period = 1.0 / status_hz, next_status = 0, next_resume = 0;
   int64_t since_rx = 0;
   while (!d->stop && d->state_code != GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP &&
          d->state_code != GRINDMSG_DAEMON_STATUS_T_STATE_ERROR) {
@@ -331,7 +458,8 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
         break;
       }
       ip = d->cur.pass_index;
-      if (ip != d->cur_pass) { /* a new stroke: rebase, as offline */
+      if (ip != d->cur_pass) { /* a new stroke: checkpoint, rebase, as offline */
+        checkpoint(d, d->cur.step, ip);
         grind_zbuffer_rebase(&d->model, d->state, d->cur.datum_z_m);
         d->cur_pass = ip;
         d->next_cut = d->cur.step;
@@ -379,7 +507,12 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
         d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_ERROR;
       }
     }
+    if (d->ckpt_child > 0) ckpt_reap(d, 0);
     double now = gd_mono_s();
+    if (d->resuming && now >= next_resume) {
+      announce_resume(d);
+      next_resume = now + 0.02;
+    }
     if (now >= next_status) {
       d->k.deadline_misses = rt->misses;
       d->k.process_warnings = d->state->warnings[0] + d->state->warnings[1];
@@ -404,6 +537,10 @@ static void usage(FILE* f) {
           "  -p, --period-us N       real-time period (default 1000)\n"
           "  -H, --hold-periods H    real time: hold the last axis state for at most H\n"
           "                          periods, then a safe stop (default 5)\n"
+          "  -k, --checkpoint-dir DIR  surface checkpoint at each stroke start, DIR/stroke-NNNN.ckpt\n"
+          "  -K, --keep-checkpoints N  keep the newest N (default 2; 0 keeps all)\n"
+          "  -R, --resume            load the newest checkpoint in --checkpoint-dir and go on\n"
+          "                          from its stroke (the dynamics daemon rolls back to it)\n"
           "  -h, --help\n");
 }
 
@@ -411,16 +548,18 @@ int main(int argc, char** argv) {
   const char *conf_path = NULL, *url = GD_DEFAULT_URL, *surface_out = NULL, *status_out = NULL;
   double status_hz = 10, period_us = 1000;
   const char* mode = "lockstep";
-  int hold_max = 5;
+  int hold_max = 5, keep = 2, resume = 0;
+  const char* ckpt_dir = NULL;
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},      {"lcm-url", required_argument, 0, 'u'},
       {"surface-out", required_argument, 0, 's'}, {"status-out", required_argument, 0, 'S'},
       {"status-hz", required_argument, 0, 'r'},   {"help", no_argument, 0, 'h'},
       {"mode", required_argument, 0, 'm'},        {"period-us", required_argument, 0, 'p'},
-      {"hold-periods", required_argument, 0, 'H'},
+      {"hold-periods", required_argument, 0, 'H'}, {"checkpoint-dir", required_argument, 0, 'k'},
+      {"keep-checkpoints", required_argument, 0, 'K'}, {"resume", no_argument, 0, 'R'},
       {0, 0, 0, 0}};
   int o;
-  while ((o = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:h", opts, NULL)) != -1) {
+  while ((o = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:Rh", opts, NULL)) != -1) {
     switch (o) {
       case 'c': conf_path = optarg; break;
       case 'u': url = optarg; break;
@@ -430,6 +569,9 @@ int main(int argc, char** argv) {
       case 'm': mode = optarg; break;
       case 'p': period_us = atof(optarg); break;
       case 'H': hold_max = atoi(optarg); break;
+      case 'k': ckpt_dir = optarg; break;
+      case 'K': keep = atoi(optarg); break;
+      case 'R': resume = 1; break;
       case 'h': usage(stdout); return 0;
       default: usage(stderr); return 2;
     }
@@ -437,11 +579,12 @@ int main(int argc, char** argv) {
   int rt_mode = !strcmp(mode, "realtime");
   if (!conf_path || !(status_hz > 0 && status_hz <= 1000) ||
       (!rt_mode && strcmp(mode, "lockstep") != 0) || !(period_us >= 10 && period_us <= 1e6) ||
-      hold_max < 0) {
+      hold_max < 0 || keep < 0 || (resume && !ckpt_dir)) {
+    if (resume && !ckpt_dir) fprintf(stderr, NAME ": error: --resume needs --checkpoint-dir\n");
     usage(stderr);
     return 2;
   }
-  char err[600];
+  char err[1000];
   gd_conf conf;
   static procd d;
   if (gd_conf_read(&conf, conf_path, err, sizeof err) < 0 ||
@@ -460,6 +603,39 @@ int main(int argc, char** argv) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
+  d.ckpt_dir = ckpt_dir;
+  d.ckpt_keep = keep;
+  d.ckpt_last_pass = -1;
+  d.session = ((int64_t)getpid() << 32) ^ gd_utime();
+  d.cur_pass = -1;
+  if (resume) { /* the newest checkpoint, or the initial surface when there is none yet */
+    char path[600];
+    grind_checkpoint_info info;
+    if (ckpt_newest(ckpt_dir, path, sizeof path) >= 0) {
+      if (grind_checkpoint_read(&d.model, d.state, &info, path, err, sizeof err) < 0) {
+        fprintf(stderr, NAME ": error: --resume: %s\n", err);
+        return 2;
+      }
+      if (info.tag != d.config_hash) {
+        fprintf(stderr, NAME ": error: --resume: %s was written for another run configuration "
+                "(hash %016llx; %s has %016llx)\n", path, (unsigned long long)info.tag,
+                conf_path, (unsigned long long)d.config_hash);
+        return 2;
+      }
+      d.resume_step = info.step;
+      d.resume_pass = info.pass_index;
+      d.cur_pass = info.pass_index - 1; /* the state the stroke starts from, before its rebase */
+      d.ckpt_last_pass = info.pass_index;
+      snprintf(d.resumed_from, sizeof d.resumed_from, "%s", path);
+      fprintf(stderr, NAME ": resuming from %s (stroke %d, step %lld)\n", path,
+              info.pass_index, (long long)info.step);
+    } else {
+      fprintf(stderr, NAME ": --resume: no checkpoint in %s: starting from the initial "
+              "surface\n", ckpt_dir);
+    }
+    d.next_step = d.resume_step;
+    d.resuming = 1;
+  }
   d.rt = rt_mode;
   d.hold_max = hold_max;
   if (rt_mode) {
@@ -476,7 +652,6 @@ int main(int argc, char** argv) {
     if (d.nsub < 1) d.nsub = 1;
   }
   gd_conf_free(&conf);
-  d.cur_pass = -1;
   int sigfd = gd_signals_install();
   d.lcm = lcm_create(url);
   if (!d.lcm || sigfd < 0) {
@@ -504,8 +679,13 @@ int main(int argc, char** argv) {
     d.k.deadline_misses = rt.misses;
     gd_rt_json(&rt, rt_json, sizeof rt_json);
   }
+  double next_resume = 0;
   while (!rt_mode && !d.stop) {
     double now = gd_mono_s();
+    if (d.resuming && now >= next_resume) {
+      announce_resume(&d);
+      next_resume = now + 0.05;
+    }
     if (now >= next_status) {
       d.k.process_warnings = d.state->warnings[0] + d.state->warnings[1];
       gd_publish_status(d.lcm, NAME, d.state_code, d.next_step - 1, &d.k, d.message);
@@ -513,6 +693,8 @@ int main(int argc, char** argv) {
       next_status = now + period;
     }
     double wait = next_status - now;
+    if (d.resuming && next_resume - now < wait) wait = next_resume - now;
+    if (wait < 0) wait = 0;
     struct timeval tv = {(time_t)wait, (suseconds_t)((wait - (double)(time_t)wait) * 1e6)};
     fd_set fds;
     FD_ZERO(&fds);
@@ -527,6 +709,7 @@ int main(int argc, char** argv) {
     if (r > 0 && FD_ISSET(lfd, &fds)) lcm_handle(d.lcm);
   }
   gd_notify("STOPPING=1");
+  ckpt_reap(&d, 1);
   int rc = 0;
   if (d.state_code == GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP) {
     rc = 3;
@@ -541,7 +724,7 @@ int main(int argc, char** argv) {
   d.k.process_warnings = d.state->warnings[0] + d.state->warnings[1];
   gd_publish_status(d.lcm, NAME, d.state_code, d.next_step - 1, &d.k, d.message);
   if (status_out) {
-    char extra[1600];
+    char extra[4000];
     int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"removed_m3\": %.17g,\n"
              "  \"removed_volume_m3\": %.17g,\n  \"nx\": %d,\n  \"ny\": %d,\n"
@@ -549,6 +732,17 @@ int main(int argc, char** argv) {
              interrupted ? "true" : "false", d.state->removed_m3,
              grind_zbuffer_removed_volume(&d.model, d.state), d.model.nx, d.model.ny,
              (long long)d.state->warnings[0], (long long)d.state->warnings[1], mode);
+    if (ne > 0 && ne < (int)sizeof extra)
+      ne += snprintf(extra + ne, sizeof extra - (size_t)ne,
+                     ",\n  \"checkpoint_dir\": \"%s\",\n  \"checkpoints_written\": %lld,\n"
+                     "  \"checkpoints_failed\": %lld,\n  \"checkpoints_skipped\": %lld,\n"
+                     "  \"checkpoint_last_stroke\": %d,\n  \"checkpoint_fork_us_max\": %.1f,\n"
+                     "  \"resumed_from\": \"%s\",\n  \"resumed_stroke\": %d,\n"
+                     "  \"resumed_step\": %lld", d.ckpt_dir ? d.ckpt_dir : "",
+                     (long long)d.ckpt_written, (long long)d.ckpt_failed,
+                     (long long)d.ckpt_skipped, d.ckpt_last_pass, 1e-3 * (double)d.ckpt_fork_ns_max,
+                     d.resumed_from, d.resumed_from[0] ? d.resume_pass : -1,
+                     (long long)d.resume_step);
     if (rt_mode && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
                ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"

@@ -61,27 +61,38 @@ SCRIPT = textwrap.dedent("""
     args = json.loads(sys.argv[1])
     over = [("test", k, v) for k, v in args["overrides"].items()]
     cfg = config.load([], over)
-    ref = sim.run(cfg, progress=False).records[:, :16]
+    offline = sim.run(cfg, progress=False)
+    ref = offline.records[:, :16]
     facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=120,
-                      fuzz=args["fuzz"])
+                      fuzz=args["fuzz"], restart_in_stroke=args["restart_in_stroke"],
+                      restart_delay_s=0.4)
     got = facts["records"]
     same = got.shape == ref.shape and bool(np.array_equal(got.view(np.uint64), ref.view(np.uint64)))
     ndiff = int((got.view(np.uint64) != ref.view(np.uint64)).sum()) if got.shape == ref.shape else -1
     res = cosim.result_of(cfg, facts)
+    h, h0 = facts["heights"], offline.heights_m
+    same_surface = h.shape == h0.shape and bool(np.array_equal(h.view(np.uint64), h0.view(np.uint64)))
+    bits = lambda v: None if v is None else float(v).hex()
+    infeed = [[bits(a.means.get("actual_infeed_m")), bits(b.means.get("actual_infeed_m"))]
+              for a, b in zip(res.passes, offline.passes)]
+    profiles = all(a.profile_m is not None and np.array_equal(a.profile_m, b.profile_m)
+                   for a, b in zip(res.passes, offline.passes))
     print(json.dumps({"same": same, "ndiff": ndiff, "steps": int(ref.shape[0]),
                       "status": facts["status"], "report": facts["report"],
-                      "removed": res.removed_volume_m3}))
+                      "removed": res.removed_volume_m3, "same_surface": same_surface,
+                      "infeed": infeed, "same_profiles": bool(profiles),
+                      "strokes": len(offline.passes)}))
 """)
 
 
-def _run(tmp_path: Path, fuzz: int = 0) -> dict:
+def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, **extra) -> dict:
     mfile = tmp_path / "machine.toml"
     mfile.write_text(MACHINE)
-    over = dict(OVERRIDES, **{"machine.file": str(mfile)})
+    over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
     env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
            "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
-                      "fuzz": fuzz})
+                      "fuzz": fuzz, "restart_in_stroke": restart_in_stroke})
     r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
                        env=env, timeout=280, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -92,6 +103,10 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
     out = _run(tmp_path)
     assert out["steps"] > 1000
     assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim"
+    # The surface, each stroke's profile and actual infeed (from the checkpoints the
+    # process daemon wrote at every stroke start) are sim's too, bit for bit.
+    assert out["same_surface"] and out["same_profiles"]
+    assert all(a == b and a is not None for a, b in out["infeed"]), out["infeed"]
     for name in ("grind-processd", "grind-dynamicsd"):
         st = out["status"][name]
         assert st["state"] == "done", st
@@ -138,3 +153,28 @@ def test_fuzz_every_channel_daemons_survive_and_count(tmp_path):
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
     assert p["rx_bad_decode"] > 0 and p["rx_bad_value"] > 0 and p["rx_bad_step"] > 0, p
     assert d["rx_bad_decode"] > 0 and d["rx_bad_value"] > 0, d
+
+
+def test_restarted_process_daemon_resumes_on_the_same_surface(tmp_path):
+    # Three strokes of 30 mm (~1 s of lockstep each).  The process daemon is SIGKILLed
+    # 0.4 s after its checkpoint of stroke 1 is on disk, i.e. in the middle of stroke 1,
+    # and a new one is started with --resume: it loads that checkpoint (the surface after
+    # stroke 0), the dynamics daemon rolls back to its own snapshot of stroke 1's start,
+    # and the run goes on.  Nothing ground is lost or ground twice: the records, the final
+    # surface and every stroke's actual infeed equal the uninterrupted offline run, bit for
+    # bit (the reference is sim.run, which never stops).
+    out = _run(tmp_path, restart_in_stroke=1, **{"programme.passes": 3,
+                                                 "workpiece.length_mm": 30.0})
+    rs = out["report"]["restarted"]
+    assert rs["exit_status_of_killed"] == -9 and rs["waited_for"] == "stroke-0001.ckpt"
+    assert out["strokes"] == 3
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["resumed_stroke"] == 1 and p["resumed_from"].endswith("stroke-0001.ckpt"), p
+    assert d["rollbacks"] == 1, d
+    assert d["steps_redone"] > 100, d           # it died mid-stroke: steps were re-run
+    assert p["state"] == d["state"] == "done"
+    assert out["report"]["exit_status"]["grind-dynamicsd"] == 0
+    assert out["report"]["exit_status"]["grind-processd"] == 0
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim after the restart"
+    assert out["same_surface"] and out["same_profiles"]
+    assert all(a == b and a is not None for a, b in out["infeed"]), out["infeed"]

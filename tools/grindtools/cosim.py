@@ -223,11 +223,14 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
 
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
-           hold_periods: int = 5) -> int:
+           hold_periods: int = 5, restart_in_stroke: int = -1,
+           restart_delay_s: float = 0.3) -> int:
     """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
     In real-time mode (mode="realtime") both daemons get --mode realtime --period-us N;
     kill names a daemon to SIGKILL kill_after_s seconds after the start (a test of the
-    peer-loss policy)."""
+    peer-loss policy).  restart_in_stroke = N >= 0: once the process daemon's checkpoint
+    of stroke N is on disk and restart_delay_s more have passed (so it dies mid-stroke),
+    it is SIGKILLed and a new one started with --resume (a test of the checkpoints)."""
     d = daemon_paths(build)
     rt = (["--mode", "realtime", "--period-us", str(period_us), "--hold-periods",
            str(hold_periods)] if mode == "realtime" else [])
@@ -245,12 +248,15 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
         while not log.exists() and time.monotonic() - t0 < 5:
             time.sleep(0.01)
         time.sleep(0.2)   # the logger subscribes after opening its file
-        with open(work / "processd.txt", "w") as po:
-            procs["grind-processd"] = subprocess.Popen(
-                [str(d["grind-processd"]), "--config", str(work / "run.conf"),
+        ckdir = work / "checkpoints"
+        ckdir.mkdir(exist_ok=True)
+        pargv = [str(d["grind-processd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--surface-out", str(work / "surface.f64"),
-                 "--status-out", str(work / "processd.json"), *rt], stdout=po,
-                stderr=subprocess.STDOUT, env=env)
+                 "--status-out", str(work / "processd.json"), "--checkpoint-dir", str(ckdir),
+                 "--keep-checkpoints", "0", *rt]
+        with open(work / "processd.txt", "w") as po:
+            procs["grind-processd"] = subprocess.Popen(pargv, stdout=po,
+                                                       stderr=subprocess.STDOUT, env=env)
         with open(work / "dynamicsd.txt", "w") as do:
             procs["grind-dynamicsd"] = subprocess.Popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
@@ -260,6 +266,25 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
         dyn = procs["grind-dynamicsd"]
+        if restart_in_stroke >= 0:
+            ck = ckdir / f"stroke-{restart_in_stroke:04d}.ckpt"
+            while not ck.exists() and dyn.poll() is None and time.monotonic() - t0 < timeout_s:
+                time.sleep(0.005)
+            time.sleep(restart_delay_s)
+            first = procs["grind-processd"]
+            first.kill()
+            first.wait()
+            killed_at = time.monotonic() - t0
+            time.sleep(0.2)
+            with open(work / "processd.txt", "a") as po:
+                po.write(f"--- SIGKILLed at {killed_at:.3f} s; restarted with --resume ---\n")
+                po.flush()
+                procs["grind-processd"] = subprocess.Popen(pargv + ["--resume"], stdout=po,
+                                                           stderr=subprocess.STDOUT, env=env)
+            report["restarted"] = {"daemon": "grind-processd", "killed_after_s": killed_at,
+                                   "exit_status_of_killed": first.returncode,
+                                   "waited_for": ck.name,
+                                   "checkpoints_then": sorted(p.name for p in ckdir.glob("*.ckpt"))}
         if kill:
             while time.monotonic() - t0 < kill_after_s and dyn.poll() is None:
                 time.sleep(0.01)
@@ -289,7 +314,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
 
 def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: float = 600,
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
-        kill_after_s: float = 0.0, hold_periods: int = 5) -> dict:
+        kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
+        restart_delay_s: float = 0.3) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
@@ -311,7 +337,9 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
     argv = [sys.executable, "-m", "grindtools.cosim", "--inside", str(work),
             "--build", str(build), "--timeout-s", str(timeout_s), "--fuzz", str(fuzz),
             "--mode", mode, "--period-us", str(int(period_us)), "--kill", kill,
-            "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods))]
+            "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods)),
+            "--restart-in-stroke", str(int(restart_in_stroke)),
+            "--restart-delay-s", str(restart_delay_s)]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -336,14 +364,16 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         raise CosimError(f"a daemon failed: exit status {rc}; {logs}")
     rec = np.fromfile(work / "records.f64", dtype=np.float64).reshape(-1, len(native.REC_COLS))
     h = np.fromfile(work / "surface.f64", dtype=np.float64).reshape(info["nx"], info["ny"])
+    ckpts = {int(p.stem.split("-")[1]): p for p in (work / "checkpoints").glob("stroke-*.ckpt")}
     return {"records": rec, "heights": h, "status": status, "report": report, "info": info,
-            "wall_s": wall}
+            "wall_s": wall, "checkpoints": ckpts}
 
 
 def result_of(cfg: cfgmod.Config, facts: dict):
     """A sim.Result built from the co-simulation's records, with sim.run's per-pass
-    post-processing (steady windows, means, the 40 Hz view); the per-pass surface profile
-    and actual infeed need snapshots the daemons do not keep yet (None)."""
+    post-processing (steady windows, means, the 40 Hz view) and, from the process
+    daemon's checkpoints (the surface each stroke started from) and its final surface,
+    each stroke's profile and actual infeed exactly as sim.run computes them."""
     from . import sim
     info, rec_all = facts["info"], facts["records"]
     si, tau = info["si"], info["tau"]
@@ -352,12 +382,28 @@ def result_of(cfg: cfgmod.Config, facts: dict):
     if len(rec_all) != sum(n for _, _, n, _ in info["jobs"]):
         raise CosimError(f"the dynamics daemon recorded {len(rec_all)} steps, the programme "
                          f"has {sum(n for _, _, n, _ in info['jobs'])}")
-    for s, p, n, y0 in info["jobs"]:
+    ckpts = facts.get("checkpoints") or {}
+    proc = native.Process(si, filter_tau_s=tau) if ckpts else None
+
+    def surface_before(i: int) -> np.ndarray | None:
+        if i not in ckpts:
+            return None
+        proc.read_checkpoint(ckpts[i])
+        return proc.heights()
+
+    before = surface_before(0)
+    for i, (s, p, n, y0) in enumerate(info["jobs"]):
         pr = recorder.add(s, y0, t, rec_all[k:k + n])
-        if pr.window[1] > pr.window[0]:
-            pr.means["actual_infeed_m"] = float("nan")   # needs per-stroke surfaces: not kept
+        after = facts["heights"] if i + 1 == len(info["jobs"]) else surface_before(i + 1)
+        if before is not None and after is not None:
+            sim.stroke_surface(pr, s, y0, before, after, si, proc.model.wheel_cols)
+        elif pr.window[1] > pr.window[0]:
+            pr.means["actual_infeed_m"] = float("nan")   # a checkpoint is missing
+        before = after
         k += n
         t += n * si["dt_s"]
+    if proc:
+        proc.close()
     st = facts["status"]["grind-processd"]
     res = sim.Result(cfg, si, tau, info["ratio"], recorder.records(), recorder.passes, facts["heights"],
                      st["removed_volume_m3"], list(st["warnings"]))
@@ -468,9 +514,11 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--kill", default="")
     ap.add_argument("--kill-after-s", type=float, default=0.0)
     ap.add_argument("--hold-periods", type=int, default=5)
+    ap.add_argument("--restart-in-stroke", type=int, default=-1)
+    ap.add_argument("--restart-delay-s", type=float, default=0.3)
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
-                  a.kill_after_s, a.hold_periods)
+                  a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s)
 
 
 if __name__ == "__main__":

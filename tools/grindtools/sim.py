@@ -162,6 +162,22 @@ def _mean_height(h: np.ndarray, si: dict, stroke: Stroke, y_lo: float, y_hi: flo
     return float(h[ix0:ix0 + cols, iy0:iy1].mean())
 
 
+def stroke_surface(pr: "PassResult", s: Stroke, y0: float, before: np.ndarray,
+                   after: np.ndarray, si: dict, wheel_cols: int) -> None:
+    """What a stroke did to the surface, from the heights before and after it: the profile
+    along Y under the wheel's centre and the actual infeed under the steady part (shared
+    by sim.run and the co-simulation, which gets the surfaces from its checkpoints)."""
+    vdt = si["table_speed_m_per_s"] * si["dt_s"]
+    centre = int((s.x_mm * 1e-3 + 0.5 * si["wheel_width_m"]) / si["dx_m"])
+    pr.profile_m = after[min(centre, after.shape[0] - 1)].copy()
+    win = pr.window
+    if win[1] > win[0]:
+        # Actual infeed: how far the surface under the steady part came down.
+        ya, yb = sorted((y0 + s.direction * vdt * win[0], y0 + s.direction * vdt * win[1]))
+        pr.means["actual_infeed_m"] = (_mean_height(before, si, s, ya, yb, wheel_cols)
+                                       - _mean_height(after, si, s, ya, yb, wheel_cols))
+
+
 def run(cfg: Config, progress: bool | None = None) -> Result:
     si = to_si(cfg)
     tau, ratio = 0.0, float("inf")
@@ -198,7 +214,6 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
                    file=sys.stderr, disable=not sys.stderr.isatty() and progress is None)
     chunk = 50_000
     t = 0.0
-    vdt = si["table_speed_m_per_s"] * si["dt_s"]
     after = proc.heights()  # the surface each stroke starts from (heights are absolute)
     try:
         for s, p, n in jobs:
@@ -213,15 +228,7 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
             y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
             pr = recorder.add(s, y0, t, rec_pass)
             after = proc.heights()
-            centre = int((s.x_mm * 1e-3 + 0.5 * si["wheel_width_m"]) / si["dx_m"])
-            pr.profile_m = after[min(centre, proc.model.nx - 1)].copy()
-            win = pr.window
-            if win[1] > win[0]:
-                # Actual infeed: how far the surface under the steady part came down.
-                ya, yb = sorted((y0 + s.direction * vdt * win[0], y0 + s.direction * vdt * win[1]))
-                cols = proc.model.wheel_cols
-                pr.means["actual_infeed_m"] = (_mean_height(before, si, s, ya, yb, cols)
-                                               - _mean_height(after, si, s, ya, yb, cols))
+            stroke_surface(pr, s, y0, before, after, si, proc.model.wheel_cols)
             t += n * si["dt_s"]
     finally:
         if bar:
