@@ -84,7 +84,7 @@ typedef struct dynd {
   int npasses;
   int64_t resume_req;           /* the step a RESUME asked for, -1 none */
   int64_t resume_session, last_resume_session;
-  int64_t rollbacks, steps_redone;
+  int64_t rollbacks, steps_redone, safe_stops;
 } dynd;
 
 /* The changing state at a stroke's start, for the rollback on RESUME. */
@@ -279,14 +279,92 @@ static void write_row(FILE* rec, const dynd* d, double t, const grind_pose* cmd,
   fwrite(row, sizeof row, 1, rec);
 }
 
+/* ---- stroke snapshots and the rollback on RESUME ------------------------------------ */
+
+typedef struct snapshots {
+  stroke_snap* s;
+  int n;                        /* strokes */
+  int ns;                       /* structure states */
+  int64_t rows;                 /* records written so far */
+} snapshots;
+
+static int snapshots_make(snapshots* S, const dynd* d, int npasses) {
+  S->n = npasses;
+  S->ns = d->mach.dyn ? grind_dyn_nstates(d->mach.dyn) : 0;
+  S->rows = 0;
+  S->s = calloc((size_t)npasses + 1, sizeof *S->s);
+  if (!S->s) return -1;
+  for (int i = 0; i < npasses; i++)
+    if (S->ns > 0 && !(S->s[i].x = malloc((size_t)S->ns * sizeof(double)))) return -1;
+  return 0;
+}
+
+static void snapshots_free(snapshots* S) {
+  for (int i = 0; S->s && i < S->n; i++) free(S->s[i].x);
+  free(S->s);
+  S->s = NULL;
+}
+
+/* At the start of stroke ip (allocates nothing: real-time safe). */
+static void snapshot_take(const dynd* d, snapshots* S, int ip, double t0) {
+  stroke_snap* sn = &S->s[ip];
+  sn->valid = 1;
+  sn->loop = d->loop;
+  if (S->ns > 0) grind_dyn_get_state(d->mach.dyn, sn->x);
+  sn->rows = S->rows;
+  sn->t0 = t0;
+  sn->step = d->step;
+}
+
+/* Rolls the loop, structure and record back to the start of the stroke whose first step
+ * d->resume_req asked for (at most stroke `upto`); returns that stroke, -1 if there is
+ * no snapshot of it (counted), -2 on a failure (message set). */
+static int rollback(dynd* d, snapshots* S, int upto, FILE* rec, double* t0) {
+  int target = -1;
+  for (int i = 0; i <= upto && i < S->n; i++)
+    if (S->s[i].valid && S->s[i].step == d->resume_req) target = i;
+  d->last_resume_session = d->resume_session;
+  d->resume_req = -1;
+  if (target < 0) {
+    d->k.rx_bad_value++;
+    return -1;
+  }
+  stroke_snap* sn = &S->s[target];
+  d->loop = sn->loop;
+  if (S->ns > 0 && grind_dyn_set_state(d->mach.dyn, sn->x) < 0) {
+    snprintf(d->message, sizeof d->message, "rollback to stroke %d failed", target);
+    return -2;
+  }
+  if (rec && (fflush(rec) != 0 ||
+              ftruncate(fileno(rec), (off_t)(sn->rows * (int64_t)(GRIND_REC_NCOLS * sizeof(double)))) != 0 ||
+              fseek(rec, 0, SEEK_END) != 0)) {
+    snprintf(d->message, sizeof d->message, "rollback: cannot truncate the record: %s",
+             strerror(errno));
+    return -2;
+  }
+  d->rollbacks++;
+  d->steps_redone += d->step - sn->step;
+  fprintf(stderr, NAME ": the process daemon resumed from its checkpoint of stroke %d: "
+          "rolled back from step %lld to %lld\n", target, (long long)d->step, (long long)sn->step);
+  S->rows = sn->rows;
+  *t0 = sn->t0;
+  d->step = sn->step;
+  return target;
+}
+
+/* Real time, after a safe stop for a lost peer: waits up to await_s for a restarted
+ * process daemon's RESUME (the wheel stays retracted).  1 when one came, 0 on timeout,
+ * -1 on a signal. */
+static int await_resume(dynd* d, double await_s);
+
 /* Soft real-time mode: each period drains the LCM socket (the handler copies the latest
  * force), applies the hold policy, advances the programme and the structure nsub loop
  * steps with the latest force and publishes the axis state of the period's first step.
  * Returns the exit status (0 done, 1 signal, 3 safe stop, 4 process/structure error);
  * *ip_out is the stroke reached. */
 static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_rt* rt,
-                  int64_t nsub, int hold_max, double peer_timeout_s, int* ip_out,
-                  int64_t* detect_periods) {
+                  int64_t nsub, int hold_max, double peer_timeout_s, double await_s,
+                  snapshots* S, int* ip_out, int64_t* detect_periods) {
   const grind_model* m = &d->model;
   int lfd = lcm_get_fileno(d->lcm);
   grindmsg_process_force_t latest;
@@ -312,6 +390,7 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
       }
       if (FD_ISSET(lfd, &fds)) lcm_handle(d->lcm);
     }
+    int lost_peer = 0;
     if (d->slot_new) {
       d->slot_new = 0;
       latest = d->slot;
@@ -326,14 +405,47 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
         snprintf(d->message, sizeof d->message,
                  "no process force for %d periods (hold limit %d): peer lost, safe stop "
                  "(feed hold, wheel retract)", held, hold_max);
-        rc = 3;
-        break;
+        lost_peer = 1;
       }
     } else if (gd_mono_s() - start > peer_timeout_s) {
       snprintf(d->message, sizeof d->message,
                "no process force within %g s of the start: safe stop", peer_timeout_s);
+      lost_peer = 1;
+    }
+    if (lost_peer) {
       rc = 3;
-      break;
+      if (await_s <= 0) break;
+      /* Feed hold and retract now; then wait for a restarted process daemon. */
+      safe_stop(d, &passes[ip], ip);
+      d->safe_stops++;
+      gd_publish_status(d->lcm, NAME, d->state_code, d->step - 1, &d->k, d->message);
+      int got = await_resume(d, await_s);
+      if (got < 0) {
+        *ip_out = ip;
+        return 1;
+      }
+      if (got == 0) break;
+      int target = rollback(d, S, ip, rec, &t0);
+      if (target == -2) {
+        rc = 4;
+        break;
+      }
+      if (target >= 0) {
+        ip = target;
+        k = 0;
+      }
+      rc = 0;
+      d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_RUNNING;
+      snprintf(d->message, sizeof d->message, "resumed at stroke %d after a safe stop (the "
+               "process daemon was restarted from its checkpoint)", ip);
+      d->have_rx = 0; /* a new process daemon: its force count starts again at 0 */
+      d->slot_new = 0;
+      memset(&latest, 0, sizeof latest);
+      held = 0;
+      since_rx = 0;
+      start = gd_mono_s();
+      gd_rt_start(rt, 0); /* the wait is not a string of deadline misses */
+      continue;
     }
     if (latest.status < 0) {
       snprintf(d->message, sizeof d->message, "the process refused a step: %s",
@@ -347,6 +459,7 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
                         latest.raw[4], latest.raw[5], latest.raw[6], latest.raw[7],
                         latest.raw[8]};
     int lrc = 0;
+    if (k == 0) snapshot_take(d, S, ip, t0);
     for (int64_t j = 0; j < nsub && k < n && lrc >= 0; j++, k++) {
       grind_pose cmd, p;
       double c, angle = d->loop.wheel_angle_rad;
@@ -358,7 +471,10 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
         grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
       }
       lrc = grind_loop_end(&d->loop, &raw);
-      if (rec) write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &cmd, &latest);
+      if (rec) {
+        write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &cmd, &latest);
+        S->rows++;
+      }
       d->step++;
     }
     if (lrc < 0) {
@@ -379,6 +495,19 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
   return rc;
 }
 
+static int await_resume(dynd* d, double await_s) {
+  double t_end = gd_mono_s() + await_s;
+  while (gd_mono_s() < t_end) {
+    status_if_due(d);
+    if (pump(d, 0.01) < 0) return -1;
+    if (d->resume_req >= 0) return 1;
+  }
+  snprintf(d->message, sizeof d->message,
+           "peer lost, safe stop (feed hold, wheel retract); no process daemon resumed "
+           "within %g s", await_s);
+  return 0;
+}
+
 static void usage(FILE* f) {
   fprintf(f,
           "usage: " NAME " --config FILE [options]\n"
@@ -395,13 +524,16 @@ static void usage(FILE* f) {
           "  -p, --period-us N        real-time period (default 1000)\n"
           "  -H, --hold-periods H     real time: hold the last force for at most H periods,\n"
           "                           then a safe stop (default 5)\n"
+          "  -A, --await-resume-s S   real time: after a safe stop for a lost process daemon,\n"
+          "                           keep the wheel retracted and wait up to S s for a\n"
+          "                           restarted one (--resume); 0 (default): exit 3\n"
           "  -h, --help\n");
 }
 
 int main(int argc, char** argv) {
   const char *conf_path = NULL, *url = GD_DEFAULT_URL, *record = NULL, *status_out = NULL;
   double status_hz = 10, retransmit_ms = 50, peer_timeout_s = 5, wait_peer_s = 10;
-  double period_us = 1000;
+  double period_us = 1000, await_s = 0;
   const char* mode = "lockstep";
   int hold_max = 5;
   static const struct option opts[] = {
@@ -411,9 +543,10 @@ int main(int argc, char** argv) {
       {"peer-timeout-s", required_argument, 0, 'T'}, {"wait-peer-s", required_argument, 0, 'w'},
       {"help", no_argument, 0, 'h'},                {"mode", required_argument, 0, 'm'},
       {"period-us", required_argument, 0, 'p'},     {"hold-periods", required_argument, 0, 'H'},
+      {"await-resume-s", required_argument, 0, 'A'},
       {0, 0, 0, 0}};
   int o;
-  while ((o = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:h", opts, NULL)) != -1) {
+  while ((o = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:h", opts, NULL)) != -1) {
     switch (o) {
       case 'c': conf_path = optarg; break;
       case 'u': url = optarg; break;
@@ -426,6 +559,7 @@ int main(int argc, char** argv) {
       case 'm': mode = optarg; break;
       case 'p': period_us = atof(optarg); break;
       case 'H': hold_max = atoi(optarg); break;
+      case 'A': await_s = atof(optarg); break;
       case 'h': usage(stdout); return 0;
       default: usage(stderr); return 2;
     }
@@ -433,7 +567,7 @@ int main(int argc, char** argv) {
   if (!conf_path || !(status_hz > 0 && status_hz <= 1000) || !(retransmit_ms > 0) ||
       !(peer_timeout_s > 0) || !(wait_peer_s >= 0) ||
       (strcmp(mode, "realtime") != 0 && strcmp(mode, "lockstep") != 0) ||
-      !(period_us >= 10 && period_us <= 1e6) || hold_max < 0) {
+      !(period_us >= 10 && period_us <= 1e6) || hold_max < 0 || !(await_s >= 0)) {
     usage(stderr);
     return 2;
   }
@@ -499,6 +633,11 @@ int main(int argc, char** argv) {
 
   const grind_model* m = &d.model;
   d.rt = !strcmp(mode, "realtime");
+  snapshots S;
+  if (snapshots_make(&S, &d, npasses) < 0) {
+    fprintf(stderr, NAME ": error: out of memory\n");
+    return 3;
+  }
   static gd_rt rt;
   char rt_json[700] = "";
   int64_t nsub = 1, detect_periods = 0;
@@ -514,38 +653,19 @@ int main(int argc, char** argv) {
     }
     gd_rt_setup(NAME, 70);
     gd_rt_start(&rt, 0);
-    rc = rt_run(&d, passes, npasses, rec, &rt, nsub, hold_max, peer_timeout_s, &ip,
-                &detect_periods);
+    rc = rt_run(&d, passes, npasses, rec, &rt, nsub, hold_max, peer_timeout_s, await_s, &S,
+                &ip, &detect_periods);
     if (rc == 1) rc = 0; /* a signal: handled below as an interruption */
     d.k.deadline_misses = rt.misses;
   }
   /* Lockstep: stroke ip, step k of it; a stroke's start snapshots what a RESUME rolls
    * back to. */
   double t0 = 0;
-  int64_t k = 0, rows = 0;
-  int ns = d.mach.dyn ? grind_dyn_nstates(d.mach.dyn) : 0;
-  stroke_snap* snaps = calloc((size_t)npasses + 1, sizeof *snaps);
-  for (int i = 0; snaps && i < npasses; i++)
-    if (ns > 0 && !(snaps[i].x = malloc((size_t)ns * sizeof(double)))) {
-      fprintf(stderr, NAME ": error: out of memory\n");
-      return 3;
-    }
-  if (!snaps) {
-    fprintf(stderr, NAME ": error: out of memory\n");
-    return 3;
-  }
+  int64_t k = 0;
   for (ip = d.rt ? ip : 0; !d.rt && ip < npasses && d.peer_seen && rc == 0 && !d.interrupted;) {
     const grind_pass* pass = &passes[ip];
     int64_t n = grind_pass_steps(m, pass);
-    if (k == 0) {
-      stroke_snap* sn = &snaps[ip];
-      sn->valid = 1;
-      sn->loop = d.loop;
-      if (ns > 0) grind_dyn_get_state(d.mach.dyn, sn->x);
-      sn->rows = rows;
-      sn->t0 = t0;
-      sn->step = d.step;
-    }
+    if (k == 0) snapshot_take(&d, &S, ip, t0);
     grind_pose cmd, p;
     double c;
     grind_pass_pose(m, pass, k, &cmd);
@@ -575,40 +695,15 @@ int main(int argc, char** argv) {
       if (pump(&d, 1e-3 * retransmit_ms) < 0) break;
     }
     if (d.resume_req >= 0) { /* a restarted process daemon: back to its checkpoint's stroke */
-      int target = -1;
-      for (int i = 0; i <= ip; i++)
-        if (snaps[i].valid && snaps[i].step == d.resume_req) target = i;
-      d.last_resume_session = d.resume_session;
-      d.resume_req = -1;
-      if (target < 0) { /* cannot happen: on_control checked it is a stroke start */
-        d.k.rx_bad_value++;
-        continue;
-      }
-      stroke_snap* sn = &snaps[target];
-      d.loop = sn->loop;
-      if (ns > 0 && grind_dyn_set_state(d.mach.dyn, sn->x) < 0) {
-        snprintf(d.message, sizeof d.message, "rollback to stroke %d failed", target);
+      int target = rollback(&d, &S, ip, rec, &t0);
+      if (target == -2) {
         rc = 4;
         break;
       }
-      if (rec && (fflush(rec) != 0 ||
-                  ftruncate(fileno(rec), (off_t)(sn->rows * (int64_t)(GRIND_REC_NCOLS * sizeof(double)))) != 0 ||
-                  fseek(rec, 0, SEEK_END) != 0)) {
-        snprintf(d.message, sizeof d.message, "rollback: cannot truncate the record: %s",
-                 strerror(errno));
-        rc = 4;
-        break;
+      if (target >= 0) {
+        ip = target;
+        k = 0;
       }
-      d.rollbacks++;
-      d.steps_redone += d.step - sn->step;
-      fprintf(stderr, NAME ": the process daemon resumed from its checkpoint of stroke %d: "
-              "rolled back from step %lld to %lld\n", target, (long long)d.step,
-              (long long)sn->step);
-      rows = sn->rows;
-      t0 = sn->t0;
-      d.step = sn->step;
-      ip = target;
-      k = 0;
       continue;
     }
     if (!d.have_force) break;
@@ -624,7 +719,7 @@ int main(int argc, char** argv) {
     int lrc = grind_loop_end(&d.loop, &raw);
     if (rec) { /* the columns grind_loop_run_pass records */
       write_row(rec, &d, t0 + (double)k * m->cfg.dt_s, &cmd, &d.force);
-      rows++;
+      S.rows++;
     }
     d.step++;
     if (lrc < 0) {
@@ -640,8 +735,7 @@ int main(int argc, char** argv) {
     }
   }
   if (!d.rt && ip < npasses && (rc != 0 || d.interrupted)) ip++; /* strokes begun */
-  for (int i = 0; i < npasses; i++) free(snaps[i].x);
-  free(snaps);
+  snapshots_free(&S);
   if (rc != 0 || d.interrupted) {
     safe_stop(&d, &passes[ip > 0 ? ip - 1 : 0], ip > 0 ? ip - 1 : 0);
     if (rc != 0 && d.state_code != GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP)
@@ -669,9 +763,9 @@ int main(int argc, char** argv) {
     int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"steps\": %lld,\n  \"passes\": %d,\n"
              "  \"dyn_failures\": %lld,\n  \"exit_status\": %d,\n  \"mode\": \"%s\",\n"
-             "  \"rollbacks\": %lld,\n  \"steps_redone\": %lld",
+             "  \"rollbacks\": %lld,\n  \"steps_redone\": %lld,\n  \"safe_stops\": %lld",
              d.interrupted ? "true" : "false", (long long)d.step, ip, (long long)ds.failures, rc,
-             mode, (long long)d.rollbacks, (long long)d.steps_redone);
+             mode, (long long)d.rollbacks, (long long)d.steps_redone, (long long)d.safe_stops);
     if (d.rt && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
                ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"

@@ -35,23 +35,36 @@ SCRIPT = textwrap.dedent("""
     from pathlib import Path
     from grindtools import config, cosim
     args = json.loads(sys.argv[1])
+    import numpy as np
+    from grindtools import sim
     cfg = config.load([], [("test", k, v) for k, v in args["overrides"].items()])
     facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=60,
                       mode="realtime", period_us=args["period_us"], kill=args["kill"],
-                      kill_after_s=args["kill_after_s"], hold_periods=args["hold"])
+                      kill_after_s=args["kill_after_s"], hold_periods=args["hold"],
+                      restart_in_stroke=args["restart_in_stroke"], restart_delay_s=0.4,
+                      fuzz=args["fuzz"])
     steps = None if facts["records"] is None else int(facts["records"].shape[0])
     total = sum(n for _, _, n, _ in facts["info"]["jobs"])
+    same_surface = None
+    if args["compare"] and facts["heights"] is not None:
+        h0 = sim.run(cfg, progress=False).heights_m
+        h = facts["heights"]
+        same_surface = bool(np.array_equal(h.view(np.uint64), h0.view(np.uint64)))
     print(json.dumps({"steps": steps, "total": total, "status": facts["status"],
-                      "report": facts["report"]}))
+                      "report": facts["report"], "same_surface": same_surface}))
 """)
 
 
-def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5) -> dict:
+def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5,
+         restart_in_stroke: int = -1, fuzz: int = 0, compare: bool = False,
+         overrides: dict | None = None) -> dict:
     env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
            "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
-    arg = json.dumps({"overrides": OVERRIDES, "work": str(tmp_path / "work"),
+    arg = json.dumps({"overrides": overrides or OVERRIDES, "work": str(tmp_path / "work"),
                       "build": str(BUILD), "period_us": PERIOD_US, "kill": kill,
-                      "kill_after_s": kill_after_s, "hold": hold})
+                      "kill_after_s": kill_after_s, "hold": hold,
+                      "restart_in_stroke": restart_in_stroke, "fuzz": fuzz,
+                      "compare": compare})
     r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
                        env=env, timeout=100, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -116,3 +129,45 @@ def test_sigkill_of_one_daemon_ends_the_other_in_the_safe_state(tmp_path, victim
     assert 1 <= st["rt_detect_periods"] <= 10, st
     assert st["late"] >= st["rt_detect_periods"] - 1
     assert st["step"] < out["total"] - 1           # stopped mid-run, not at the end
+
+
+def test_restarted_process_daemon_resumes_in_real_time_on_the_same_surface(tmp_path):
+    # Three strokes on the rigid machine.  The process daemon is SIGKILLed 0.4 s after its
+    # checkpoint of stroke 1 is on disk (mid-stroke); the dynamics daemon detects the loss,
+    # stops safely (feed hold, wheel retract) and, run with --await-resume-s, keeps the
+    # wheel retracted until a process daemon restarted with --resume announces its
+    # checkpoint; it then rolls back to the start of stroke 1 and grinds on.  On a rigid
+    # machine the process cuts the commanded path whatever the forces' one-period lag, so
+    # the final surface must equal the uninterrupted offline run's bit for bit: nothing of
+    # stroke 0 lost, stroke 1 not ground twice.  (Hold limit 50 periods, so that one of
+    # this VM's 20 ms stalls is not taken for the kill.)
+    over = dict(OVERRIDES, **{"programme.passes": 3})
+    out = _run(tmp_path, hold=50, restart_in_stroke=1, compare=True, overrides=over)
+    rs = out["report"]["restarted"]
+    assert rs["exit_status_of_killed"] == -9 and rs["waited_for"] == "stroke-0001.ckpt"
+    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+                                            "grind-dynamicsd": 0}, out["report"]
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert d["safe_stops"] == 1 and d["rollbacks"] == 1, d
+    assert 1 <= d["rt_detect_periods"] <= 51, d
+    assert d["steps_redone"] > 0, d
+    assert p["resumed_stroke"] == 1 and p["state"] == d["state"] == "done", p
+    assert out["steps"] == out["total"]
+    assert out["same_surface"] is True
+
+
+def test_fuzz_in_real_time_daemons_keep_running_and_count(tmp_path):
+    # The fuzz of test_cosim.py (random, truncated, bit-flipped and out-of-range payloads on
+    # every channel) during a real-time run: both daemons finish the programme, on the
+    # same (rigid-machine) surface as offline, and count what they dropped.
+    out = _run(tmp_path, hold=100, fuzz=1500, compare=True)
+    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+                                            "grind-dynamicsd": 0}, out["report"]
+    sent = out["report"]["fuzz_sent"]
+    assert min(sent.values()) > 0 and len(sent) == 5
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["state"] == d["state"] == "done"
+    assert p["rx_bad_decode"] > 0 and p["rx_bad_value"] > 0 and p["rx_bad_step"] > 0, p
+    assert d["rx_bad_decode"] > 0 and d["rx_bad_value"] > 0, d
+    assert out["steps"] == out["total"]
+    assert out["same_surface"] is True

@@ -261,7 +261,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             procs["grind-dynamicsd"] = subprocess.Popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
-                 "--status-out", str(work / "dynamicsd.json"), *rt], stdout=do,
+                 "--status-out", str(work / "dynamicsd.json"), *rt,
+                 *(["--await-resume-s", "10"] if rt and restart_in_stroke >= 0 else [])], stdout=do,
                 stderr=subprocess.STDOUT, env=env)
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
