@@ -55,6 +55,7 @@
 #include "grindmsg_daemon_status_t.h"
 #include "grindmsg_process_force_t.h"
 #include "grindmsg_run_control_t.h"
+#include "grindmsg_surface_snapshot_t.h"
 
 #define NAME "grind-processd"
 
@@ -113,7 +114,57 @@ typedef struct procd {
   int64_t resume_step;           /* first step after the resumed checkpoint (0 fresh) */
   int resume_pass;
   char resumed_from[600];        /* the checkpoint loaded, "" when started fresh */
+
+  /* surface snapshots on GRIND_SURFACE: the profile along Y under the centre of each
+   * stroke just ground, in tiles of 256 rows (real time: a few tiles a period) */
+  double* snap_z;                /* [ny] the profile being published */
+  int snap_pass, snap_col;
+  int64_t snap_step;
+  int snap_offset;               /* next row to publish; -1 none pending */
+  int64_t snaps_sent;            /* whole profiles published */
 } procd;
+
+#define SNAP_TILE 256
+#define SNAP_TILES_PER_PERIOD 4
+
+/* Takes the profile of stroke `pass` (just ground) under its wheel centre, as sim.py's
+ * profile_m, for publishing.  A profile still pending is published whole first. */
+static void snapshot_take(procd* d, int pass, int64_t last_step);
+static void snapshot_pump(procd* d, int max_tiles) {
+  for (int t = 0; d->snap_offset >= 0 && (max_tiles <= 0 || t < max_tiles); t++) {
+    grindmsg_surface_snapshot_t m;
+    memset(&m, 0, sizeof m);
+    m.utime = gd_utime();
+    m.step = d->snap_step;
+    m.pass_index = d->snap_pass;
+    m.column = d->snap_col;
+    m.ny = d->model.ny;
+    m.offset = d->snap_offset;
+    m.n = d->model.ny - d->snap_offset < SNAP_TILE ? d->model.ny - d->snap_offset : SNAP_TILE;
+    m.dy_m = d->model.cfg.dy_m;
+    memcpy(m.z_m, d->snap_z + d->snap_offset, (size_t)m.n * sizeof(double));
+    grindmsg_surface_snapshot_t_publish(d->lcm, GD_CH_SURFACE, &m);
+    d->snap_offset += m.n;
+    if (d->snap_offset >= d->model.ny) {
+      d->snap_offset = -1;
+      d->snaps_sent++;
+    }
+  }
+}
+
+static void snapshot_take(procd* d, int pass, int64_t last_step) {
+  if (pass < 0 || pass >= d->npasses) return;
+  if (d->snap_offset >= 0) snapshot_pump(d, 0);
+  const grind_model* m = &d->model;
+  int col = (int)((d->passes[pass].x_m + 0.5 * m->cfg.wheel_width_m) / m->cfg.dx_m);
+  if (col > m->nx - 1) col = m->nx - 1;
+  if (col < 0) col = 0;
+  for (int iy = 0; iy < m->ny; iy++) d->snap_z[iy] = grind_zbuffer_height(m, d->state, col, iy);
+  d->snap_pass = pass;
+  d->snap_col = col;
+  d->snap_step = last_step;
+  d->snap_offset = 0;
+}
 
 static void ckpt_path(char* buf, size_t n, const char* dir, int pass) {
   snprintf(buf, n, "%s/stroke-%04d.ckpt", dir, pass);
@@ -306,6 +357,8 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   d->k.rx_ok++;
   d->resuming = 0; /* the dynamics daemon is where the checkpoint is */
   if (a.pass_index != d->cur_pass) { /* a new stroke: sim.py's proc.rebase(p.z_m) */
+    snapshot_take(d, d->cur_pass, a.step - 1);
+    snapshot_pump(d, 0);
     checkpoint(d, a.step, a.pass_index);
     grind_zbuffer_rebase(&d->model, d->state, a.datum_z_m);
     d->cur_pass = a.pass_index;
@@ -458,7 +511,8 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
         break;
       }
       ip = d->cur.pass_index;
-      if (ip != d->cur_pass) { /* a new stroke: checkpoint, rebase, as offline */
+      if (ip != d->cur_pass) { /* a new stroke: snapshot, checkpoint, rebase, as offline */
+        snapshot_take(d, d->cur_pass, d->next_cut - 1);
         checkpoint(d, d->cur.step, ip);
         grind_zbuffer_rebase(&d->model, d->state, d->cur.datum_z_m);
         d->cur_pass = ip;
@@ -508,6 +562,7 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
       }
     }
     if (d->ckpt_child > 0) ckpt_reap(d, 0);
+    if (d->snap_offset >= 0) snapshot_pump(d, SNAP_TILES_PER_PERIOD);
     double now = gd_mono_s();
     if (d->resuming && now >= next_resume) {
       announce_resume(d);
@@ -638,16 +693,22 @@ int main(int argc, char** argv) {
   }
   d.rt = rt_mode;
   d.hold_max = hold_max;
+  if (gd_conf_passes(&conf, &d.passes, &d.npasses, err, sizeof err) < 0) {
+    fprintf(stderr, NAME ": error: %s\n", err);
+    return 2;
+  }
+  d.pass_start = calloc((size_t)d.npasses + 1, sizeof *d.pass_start);
+  d.snap_z = calloc((size_t)d.model.ny, sizeof *d.snap_z);
+  if (!d.pass_start || !d.snap_z) {
+    fprintf(stderr, NAME ": error: out of memory\n");
+    return 3;
+  }
+  for (int i = 0; i < d.npasses; i++) {
+    d.pass_start[i] = d.total_steps;
+    d.total_steps += grind_pass_steps(&d.model, &d.passes[i]);
+  }
+  d.snap_offset = -1;
   if (rt_mode) {
-    if (gd_conf_passes(&conf, &d.passes, &d.npasses, err, sizeof err) < 0) {
-      fprintf(stderr, NAME ": error: %s\n", err);
-      return 2;
-    }
-    d.pass_start = calloc((size_t)d.npasses, sizeof *d.pass_start);
-    for (int i = 0; i < d.npasses; i++) {
-      d.pass_start[i] = d.total_steps;
-      d.total_steps += grind_pass_steps(&d.model, &d.passes[i]);
-    }
     d.nsub = (int64_t)floor(1e-6 * period_us / d.model.cfg.dt_s + 0.5);
     if (d.nsub < 1) d.nsub = 1;
   }
@@ -717,6 +778,10 @@ int main(int argc, char** argv) {
   } else if (d.state_code != GRINDMSG_DAEMON_STATUS_T_STATE_ERROR) {
     d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_DONE;
   }
+  if (d.cur_pass >= 0 && d.state_code == GRINDMSG_DAEMON_STATUS_T_STATE_DONE) {
+    snapshot_take(&d, d.cur_pass, d.next_step - 1); /* the last stroke's profile */
+    snapshot_pump(&d, 0);
+  }
   if (surface_out && write_surface(&d, surface_out) < 0) {
     fprintf(stderr, NAME ": error: cannot write %s: %s\n", surface_out, strerror(errno));
     rc = 1;
@@ -738,11 +803,11 @@ int main(int argc, char** argv) {
                      "  \"checkpoints_failed\": %lld,\n  \"checkpoints_skipped\": %lld,\n"
                      "  \"checkpoint_last_stroke\": %d,\n  \"checkpoint_fork_us_max\": %.1f,\n"
                      "  \"resumed_from\": \"%s\",\n  \"resumed_stroke\": %d,\n"
-                     "  \"resumed_step\": %lld", d.ckpt_dir ? d.ckpt_dir : "",
+                     "  \"resumed_step\": %lld,\n  \"surface_snapshots_sent\": %lld", d.ckpt_dir ? d.ckpt_dir : "",
                      (long long)d.ckpt_written, (long long)d.ckpt_failed,
                      (long long)d.ckpt_skipped, d.ckpt_last_pass, 1e-3 * (double)d.ckpt_fork_ns_max,
                      d.resumed_from, d.resumed_from[0] ? d.resume_pass : -1,
-                     (long long)d.resume_step);
+                     (long long)d.resume_step, (long long)d.snaps_sent);
     if (rt_mode && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
                ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"

@@ -77,6 +77,7 @@ SCRIPT = textwrap.dedent("""
               for a, b in zip(res.passes, offline.passes)]
     profiles = all(a.profile_m is not None and np.array_equal(a.profile_m, b.profile_m)
                    for a, b in zip(res.passes, offline.passes))
+    np.save(Path(args["work"]) / "offline_profiles.npy", np.array([b.profile_m for b in offline.passes]))
     print(json.dumps({"same": same, "ndiff": ndiff, "steps": int(ref.shape[0]),
                       "status": facts["status"], "report": facts["report"],
                       "removed": res.removed_volume_m3, "same_surface": same_surface,
@@ -117,11 +118,24 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
     # holds every step's axis state and process force and both daemons' status.
     sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
     import lcm
-    from grindmsg import axis_state_t, daemon_status_t, process_force_t
+    from grindmsg import axis_state_t, daemon_status_t, process_force_t, surface_snapshot_t
+    import numpy as np
     log = lcm.EventLog(str(tmp_path / "work" / "cosim.lcmlog"), "r")
     nums, force_steps, axis_steps, names = [], set(), set(), set()
+    profiles = np.load(tmp_path / "work" / "offline_profiles.npy")
+    tiles_ok = tiles_bad = 0
     for ev in log:
         nums.append(ev.eventnum)
+        if ev.channel == "GRIND_SURFACE":
+            # each stroke's profile under its wheel centre, published by grind-processd
+            # when the stroke is done: the offline run's profile_m, bit for bit
+            m = surface_snapshot_t.decode(ev.data)
+            want = profiles[m.pass_index][m.offset:m.offset + m.n]
+            got = np.array(m.z_m[:m.n])
+            if m.ny == profiles.shape[1] and np.array_equal(got.view(np.uint64), want.view(np.uint64)):
+                tiles_ok += 1
+            else:
+                tiles_bad += 1
         if ev.channel == "GRIND_PROCESS_FORCE":
             force_steps.add(process_force_t.decode(ev.data).step)
         elif ev.channel == "GRIND_AXIS_STATE":
@@ -139,6 +153,10 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
     assert len(force_steps) >= 0.99 * len(every) and len(axis_steps) >= 0.99 * len(every), (
         len(every) - len(force_steps), len(every) - len(axis_steps))
     assert names == {"grind-processd", "grind-dynamicsd"}
+    n_tiles = -(-profiles.shape[1] // 256) * profiles.shape[0]
+    # (as for the steps above, a datagram may miss the logger on a busy machine: one tile)
+    assert tiles_bad == 0 and n_tiles - 1 <= tiles_ok <= n_tiles, (tiles_ok, tiles_bad, n_tiles)
+    assert out["status"]["grind-processd"]["surface_snapshots_sent"] == profiles.shape[0]
 
 
 def test_fuzz_every_channel_daemons_survive_and_count(tmp_path):
