@@ -196,3 +196,31 @@ def test_restarted_process_daemon_resumes_on_the_same_surface(tmp_path):
     assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim after the restart"
     assert out["same_surface"] and out["same_profiles"]
     assert all(a == b and a is not None for a, b in out["infeed"]), out["infeed"]
+
+
+def test_cosim_command_writes_what_sim_writes(tmp_path):
+    # `./grind cosim` (what ./grind demo runs) and `./grind sim` on the same small
+    # configuration: the same files, forces.csv and waviness.csv byte for byte, the same
+    # summary figures (actual infeed included, from the checkpoints), the pictures.
+    common = ["--set", "workpiece.length_mm=60", "--set", "workpiece.width_mm=57",
+              "--set", "programme.passes=2", "--set", "unbalance.eccentricity_um=80",
+              "--quiet"]
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
+           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
+    for cmd in ("sim", "cosim"):
+        r = subprocess.run([sys.executable, "-m", "grindtools", cmd, "--out",
+                            str(tmp_path / cmd), *common], capture_output=True, text=True,
+                           env=env, timeout=250, cwd=ROOT)
+        assert r.returncode == 0, r.stderr[-2000:]
+    s, c = tmp_path / "sim", tmp_path / "cosim"
+    for f in ("forces.csv", "waviness.csv"):
+        assert (s / f).read_bytes() == (c / f).read_bytes(), f
+    for f in ("surface.gsf", "surface.png", "surface_render.png", "forces.png", "waviness.png",
+              "cosim.lcmlog", "status.json", "run.conf"):
+        assert (c / f).stat().st_size > 0, f
+    js, jc = (json.loads((d / "summary.json").read_text()) for d in (s, c))
+    for k in ("steps", "fn_mean_N", "ft_mean_N", "removed_volume_mm3", "actual_infeed_um",
+              "waviness_wt_um"):
+        assert jc[k] == js[k] and js[k] is not None, (k, jc[k], js[k])
+    assert [p["actual_infeed_um"] for p in jc["passes"]] == [p["actual_infeed_um"] for p in js["passes"]]
+    assert jc["cosim"]["mode"] == "lockstep"

@@ -90,8 +90,35 @@ def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
     return out
 
 
+def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str = "",
+                    pictures: bool = True) -> None:
+    """The files of a run (./grind sim and ./grind cosim write the same): forces.csv,
+    summary.json, surface.gsf, waviness.csv and the pictures (surface, shaded relief,
+    forces, waviness); label is added to the pictures' titles."""
+    from . import outputs, plots
+    dx, dy = res.si["dx_m"], res.si["dy_m"]
+    outputs.write_forces_csv(tmp / "forces.csv", res.records)
+    outputs.write_json(tmp / "summary.json", summ)
+    outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
+    w = outputs.waviness_of(res)
+    if w is not None:
+        outputs.write_waviness_csv(tmp / "waviness.csv", w)
+    if not pictures:
+        return
+    plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
+                      "ground surface (height relative to the original top face)" + label)
+    plots.surface_render_png(tmp / "surface_render.png", res.heights_m, dx, dy,
+                             "ground surface, shaded relief" + label)
+    plots.forces_png(tmp / "forces.png", res.records,
+                     "process-frame forces (normal Fn, tangential Ft)" + label,
+                     cfg["view"]["lowpass_hz"])
+    if w is not None:
+        x_mm = summ["waviness"]["profile_x_mm"]
+        plots.waviness_png(tmp / "waviness.png", w, x_mm, "waviness profile along Y" + label)
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
-    from . import outputs, plots, sim
+    from . import outputs, sim
     if args.table1_campaign:
         from . import campaign
         campaign.make(Path(args.out), noise=args.campaign_noise,
@@ -112,24 +139,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     summ = outputs.summary(res)
     summ["wall_time_s"] = wall
-    dx, dy = res.si["dx_m"], res.si["dy_m"]
 
     def write(tmp: Path) -> None:
-        outputs.write_forces_csv(tmp / "forces.csv", res.records)
-        outputs.write_json(tmp / "summary.json", summ)
-        outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, "libgrind surface")
-        plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
-                          "ground surface (height relative to the original top face)")
-        plots.surface_render_png(tmp / "surface_render.png", res.heights_m, dx, dy,
-                                 "ground surface, shaded relief")
-        plots.forces_png(tmp / "forces.png", res.records,
-                         "process-frame forces (normal Fn, tangential Ft)",
-                         cfg["view"]["lowpass_hz"])
-        w = outputs.waviness_of(res)
-        if w is not None:
-            x_mm = summ["waviness"]["profile_x_mm"]
-            outputs.write_waviness_csv(tmp / "waviness.csv", w)
-            plots.waviness_png(tmp / "waviness.png", w, x_mm, "waviness profile along Y")
+        write_run_files(tmp, res, summ, cfg, "")
 
     outputs.staged(out, write)
     if not args.quiet:

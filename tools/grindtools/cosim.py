@@ -454,8 +454,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_cosim(args: argparse.Namespace) -> int:
-    from . import outputs, plots
-    from .cli import overrides_from
+    from . import outputs
+    from .cli import overrides_from, write_run_files
     cfg = cfgmod.load(args.config, overrides_from(args))
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -475,22 +475,13 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         summ["cosim"] = {"mode": args.mode, "lcm_url": LCM_URL,
                          "steps_per_s": summ["steps"] / max(facts["report"]["wall_s"], 1e-9),
                          "status": facts["status"], "run": facts["report"]}
-        dx, dy = res.si["dx_m"], res.si["dy_m"]
 
         def write(tmp: Path) -> None:
-            outputs.write_forces_csv(tmp / "forces.csv", res.records)
-            outputs.write_json(tmp / "summary.json", summ)
+            write_run_files(tmp, res, summ, cfg, ", co-simulation", not args.no_pictures)
             outputs.write_json(tmp / "status.json", {"daemons": facts["status"],
                                                      "run": facts["report"]})
-            outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, "libgrind cosim surface")
             for f in ("cosim.lcmlog", "run.conf"):
                 shutil.copy2(work / f, tmp / f)
-            if not args.no_pictures:
-                plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
-                                  "ground surface (height relative to the original top face)")
-                plots.forces_png(tmp / "forces.png", res.records,
-                                 "process-frame forces (normal Fn, tangential Ft), co-simulation",
-                                 cfg["view"]["lowpass_hz"])
         outputs.staged(out, write)
     except CosimError as e:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
