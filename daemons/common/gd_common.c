@@ -311,12 +311,60 @@ int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, gr
       spec.A = (grind_dyn_matrix){n, n, A};
       spec.B = (grind_dyn_matrix){n, 2, B};
       spec.C = (grind_dyn_matrix){2, n, C};
+    } else if (!strcmp(kind, "sparse")) {
+      /* CSR A (sparse.rowptr, sparse.colind as integers, sparse.values), dense B and C */
+      double nd = 0, nz = 0;
+      if (conf_double(c, "sparse.n", &nd, 0, err, errsz) != 0 || !(nd >= 1 && nd <= 1e6) ||
+          nd != floor(nd) || conf_double(c, "sparse.nnz", &nz, 0, err, errsz) != 0 ||
+          !(nz >= 1 && nz <= nd * nd) || nz != floor(nz)) {
+        errf(err, errsz, "%s: sparse.n, sparse.nnz: expected 1 <= n <= 1e6 states and "
+             "1 <= nnz <= n^2 entries, whole numbers", c->path);
+        return -1;
+      }
+      int n = (int)nd, nnz = (int)nz;
+      double *rp = NULL, *ci = NULL;
+      if (conf_matrix(c, "sparse.rowptr", n + 1, &rp, err, errsz) < 0 ||
+          conf_matrix(c, "sparse.colind", nnz, &ci, err, errsz) < 0 ||
+          conf_matrix(c, "sparse.values", nnz, &A, err, errsz) < 0 ||
+          conf_matrix(c, "sparse.B", 2 * n, &B, err, errsz) < 0 ||
+          conf_matrix(c, "sparse.C", 2 * n, &C, err, errsz) < 0) {
+        free(rp), free(ci), free(A), free(B);
+        return -1;
+      }
+      int* irp = malloc((size_t)(n + 1) * sizeof *irp);
+      int* ici = malloc((size_t)nnz * sizeof *ici);
+      int bad = !irp || !ici;
+      for (int i = 0; !bad && i <= n; i++) {
+        bad = rp[i] != floor(rp[i]) || rp[i] < 0 || rp[i] > nnz;
+        irp[i] = (int)rp[i];
+      }
+      for (int i = 0; !bad && i < nnz; i++) {
+        bad = ci[i] != floor(ci[i]) || ci[i] < 0 || ci[i] >= n;
+        ici[i] = (int)ci[i];
+      }
+      free(rp);
+      free(ci);
+      if (bad) {
+        errf(err, errsz, "%s: sparse.rowptr / sparse.colind: expected whole numbers in 0..nnz "
+             "and 0..n-1", c->path);
+        free(irp), free(ici), free(A), free(B), free(C);
+        return -1;
+      }
+      spec.kind = GRIND_DYN_SPARSE;
+      spec.A_csr = (grind_dyn_csr){n, nnz, irp, ici, A};
+      spec.B = (grind_dyn_matrix){n, 2, B};
+      spec.C = (grind_dyn_matrix){2, n, C};
+      rc = grind_dyn_make(&spec, m->cfg.dt_s, (int)method, &mach->dyn, e2, sizeof e2);
+      free(irp);
+      free(ici);
+      goto made;
     } else {
-      errf(err, errsz, "%s: machine.kind = '%s': allowed: none, modal, dense (sparse "
-           "state-space models are not supported by the daemons yet)", c->path, kind);
+      errf(err, errsz, "%s: machine.kind = '%s': allowed: none, modal, dense, sparse", c->path,
+           kind);
       return -1;
     }
     rc = grind_dyn_make(&spec, m->cfg.dt_s, (int)method, &mach->dyn, e2, sizeof e2);
+  made:
     free(modes);
     free(A);
     free(B);

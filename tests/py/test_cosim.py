@@ -86,9 +86,10 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, **extra) -> dict:
+def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: str = MACHINE,
+         **extra) -> dict:
     mfile = tmp_path / "machine.toml"
-    mfile.write_text(MACHINE)
+    mfile.write_text(machine)
     over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
     env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
            "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
@@ -224,3 +225,30 @@ def test_cosim_command_writes_what_sim_writes(tmp_path):
         assert jc[k] == js[k] and js[k] is not None, (k, jc[k], js[k])
     assert [p["actual_infeed_um"] for p in jc["passes"]] == [p["actual_infeed_um"] for p in js["passes"]]
     assert jc["cosim"]["mode"] == "lockstep"
+
+
+def test_lockstep_on_a_sparse_state_space_machine_equals_offline(tmp_path):
+    # A machine given as a sparse state-space model (CSR A, as an FE reduction would be),
+    # stepped by SUNDIALS ARKODE with KLU in the dynamics daemon and in sim.run: a
+    # wheel-head mass on springs in Y and Z (30 N/um in Z, 100 Hz, 5 % damping).
+    import numpy as np
+    k_z, k_y, f, zeta = 30e6, 20e6, 100.0, 0.05
+    m = k_z / (2 * np.pi * f) ** 2
+    c_z, c_y = 2 * zeta * np.sqrt(k_z * m), 2 * zeta * np.sqrt(k_y * m)
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-k_y / m, 0, -c_y / m, 0],
+                  [0, -k_z / m, 0, -c_z / m]])
+    nz = np.nonzero(A)
+    indptr = np.searchsorted(nz[0], np.arange(5))
+    np.savez(tmp_path / "head.npz", A_indptr=indptr, A_indices=nz[1], A_data=A[nz],
+             B=np.array([[0, 0], [0, 0], [1 / m, 0], [0, 1 / m]]),
+             C=np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]]), D_um_per_N=np.zeros((2, 2)))
+    machine = f"""
+[machine]
+method = "arkode-fixed"
+[state_space]
+file = "{tmp_path / 'head.npz'}"
+"""
+    out = _run(tmp_path, machine=machine)
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim"
+    assert out["same_surface"]
+    assert out["status"]["grind-dynamicsd"]["state"] == "done"

@@ -134,8 +134,14 @@ def run_config(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
                       "dense.B = " + " ".join(_h(x) for x in np.asarray(mf.B, float).ravel()),
                       "dense.C = " + " ".join(_h(x) for x in np.asarray(mf.Cm, float).ravel())]
         else:
-            raise cfgmod.ConfigError(f"{path}: a sparse state-space model (A_indptr ...) is not "
-                                     "supported by the co-simulation daemons yet; use ./grind sim")
+            ip, ix, v = mf.A_csr
+            n = len(ip) - 1
+            lines += ["machine.kind = sparse", f"sparse.n = {n}", f"sparse.nnz = {len(v)}",
+                      "sparse.rowptr = " + " ".join(str(int(x)) for x in ip),
+                      "sparse.colind = " + " ".join(str(int(x)) for x in ix),
+                      "sparse.values = " + " ".join(_h(x) for x in np.asarray(v, float)),
+                      "sparse.B = " + " ".join(_h(x) for x in np.asarray(mf.B, float).ravel()),
+                      "sparse.C = " + " ".join(_h(x) for x in np.asarray(mf.Cm, float).ravel())]
     else:
         lines.append("machine.kind = none")
     ub, ro = cfg["unbalance"], cfg["runout"]          # sim.run's order: unbalance, run-out
