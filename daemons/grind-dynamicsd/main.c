@@ -317,10 +317,11 @@ static void snapshot_take(const dynd* d, snapshots* S, int ip, double t0) {
 }
 
 /* Rolls the loop, structure and record back to the start of the stroke whose first step
- * d->resume_req asked for (at most stroke `upto`); returns that stroke, -1 if there is
- * no snapshot of it (counted), -2 on a failure (message set). */
-static int rollback(dynd* d, snapshots* S, int upto, FILE* rec, double* t0) {
-  int target = -1;
+ * d->resume_req asked for (at most stroke *ip) and moves the programme position (*ip,
+ * *k, *t0) there; 0, -1 if there is no snapshot of it (counted, nothing changed), -2 on
+ * a failure (message set). */
+static int rollback(dynd* d, snapshots* S, FILE* rec, int* ip, int64_t* k, double* t0) {
+  int target = -1, upto = *ip;
   for (int i = 0; i <= upto && i < S->n; i++)
     if (S->s[i].valid && S->s[i].step == d->resume_req) target = i;
   d->last_resume_session = d->resume_session;
@@ -349,7 +350,9 @@ static int rollback(dynd* d, snapshots* S, int upto, FILE* rec, double* t0) {
   S->rows = sn->rows;
   *t0 = sn->t0;
   d->step = sn->step;
-  return target;
+  *ip = target;
+  *k = 0;
+  return 0;
 }
 
 /* Real time, after a safe stop for a lost peer: waits up to await_s for a restarted
@@ -425,14 +428,9 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
         return 1;
       }
       if (got == 0) break;
-      int target = rollback(d, S, ip, rec, &t0);
-      if (target == -2) {
+      if (rollback(d, S, rec, &ip, &k, &t0) == -2) {
         rc = 4;
         break;
-      }
-      if (target >= 0) {
-        ip = target;
-        k = 0;
       }
       rc = 0;
       d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_RUNNING;
@@ -695,14 +693,9 @@ int main(int argc, char** argv) {
       if (pump(&d, 1e-3 * retransmit_ms) < 0) break;
     }
     if (d.resume_req >= 0) { /* a restarted process daemon: back to its checkpoint's stroke */
-      int target = rollback(&d, &S, ip, rec, &t0);
-      if (target == -2) {
+      if (rollback(&d, &S, rec, &ip, &k, &t0) == -2) {
         rc = 4;
         break;
-      }
-      if (target >= 0) {
-        ip = target;
-        k = 0;
       }
       continue;
     }
