@@ -465,6 +465,16 @@ double gd_watchdog_s(void) {
   return 0;
 }
 
+void gd_watchdog_tick(void) {
+  static double interval = -1, next = 0;
+  if (interval < 0) interval = 0.5 * gd_watchdog_s();
+  if (interval <= 0) return;
+  double now = gd_mono_s();
+  if (now < next) return;
+  gd_notify("WATCHDOG=1");
+  next = now + interval;
+}
+
 /* ---- status ------------------------------------------------------------------------ */
 
 void gd_publish_status(lcm_t* lcm, const char* name, int state, int64_t step,

@@ -96,8 +96,13 @@ double gd_mono_s(void);           /* CLOCK_MONOTONIC, seconds */
 /* READY=1 / WATCHDOG=1 / STATUS=... through libsystemd when NOTIFY_SOCKET is set; a no-op
  * otherwise (and when built without libsystemd). */
 void gd_notify(const char* state);
-/* Whether systemd asked for a watchdog, and its period in seconds (0 if not). */
+/* Whether systemd asked for a watchdog (WATCHDOG_USEC, WATCHDOG_PID), and its period in
+ * seconds (0 if not). */
 double gd_watchdog_s(void);
+/* Sends WATCHDOG=1 when half the watchdog period has passed since the last one; nothing
+ * when no watchdog was asked for (a notify socket nobody reads must not fill up and
+ * block a daemon).  Call at least as often as that. */
+void gd_watchdog_tick(void);
 
 /* ---- status ------------------------------------------------------------------------ */
 

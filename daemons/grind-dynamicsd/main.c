@@ -192,7 +192,7 @@ static void status_if_due(dynd* d) {
   double now = gd_mono_s();
   if (now < d->next_status) return;
   gd_publish_status(d->lcm, NAME, d->state_code, d->step - 1, &d->k, d->message);
-  gd_notify("WATCHDOG=1");
+  gd_watchdog_tick();
   d->next_status = now + d->status_period;
 }
 

@@ -572,7 +572,7 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
       d->k.deadline_misses = rt->misses;
       d->k.process_warnings = d->state->warnings[0] + d->state->warnings[1];
       gd_publish_status(d->lcm, NAME, d->state_code, d->next_step - 1, &d->k, d->message);
-      gd_notify("WATCHDOG=1");
+      gd_watchdog_tick();
       next_status = now + status_period;
     }
   }
@@ -750,7 +750,7 @@ int main(int argc, char** argv) {
     if (now >= next_status) {
       d.k.process_warnings = d.state->warnings[0] + d.state->warnings[1];
       gd_publish_status(d.lcm, NAME, d.state_code, d.next_step - 1, &d.k, d.message);
-      gd_notify("WATCHDOG=1");
+      gd_watchdog_tick();
       next_status = now + period;
     }
     double wait = next_status - now;
