@@ -163,3 +163,59 @@ def test_sigint_to_processd_mid_run_flushes_its_surface(tmp_path):
     assert sp["removed_volume_m3"] > 0
     sd = _check_record(tmp_path, out)
     assert "peer lost" in sd["message"], sd
+
+
+def _fnv1a(data: bytes) -> int:
+    h = 1469598103934665603
+    for b in data:
+        h = ((h ^ b) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def test_resume_refuses_bad_checkpoints_with_a_clear_message(tmp_path):
+    # Bad input before any network: a checkpoint of another run configuration, a truncated
+    # one, a flipped byte, --resume without a folder.  Each: exit 2, the file named, and
+    # the checkpoint left as it was.  A good one (this run's hash, an independent FNV-1a
+    # of run.conf's bytes) is taken: the daemon says it resumes and reaches its loop (it
+    # is stopped with SIGTERM: exit 0).
+    import signal
+    import time
+    sys.path.insert(0, str(ROOT / "tools"))
+    from grindtools import config, cosim, native
+    cfg = config.load([], [("t", "workpiece.length_mm", 30.0), ("t", "workpiece.width_mm", 57.0)])
+    text, info, _ = cosim.run_config(cfg)
+    conf = tmp_path / "run.conf"
+    conf.write_text(text)
+    ck = tmp_path / "ck"
+    ck.mkdir()
+    proc = native.Process(info["si"], filter_tau_s=info["tau"])
+    daemon = str(BUILD / "daemons" / "grind-processd")
+
+    def resume(*extra: str) -> subprocess.CompletedProcess:   # in a namespace of its own
+        return subprocess.run(cosim.netns_command([daemon, "--config", str(conf), "--lcm-url",
+                                                   cosim.LCM_URL, *extra]),
+                              capture_output=True, text=True, timeout=20)
+
+    path = ck / "stroke-0001.ckpt"
+    proc.write_checkpoint(path, step=1234, pass_index=1, tag=12345)
+    r = resume("--checkpoint-dir", str(ck), "--resume")
+    assert r.returncode == 2 and str(path) in r.stderr and "another run configuration" in r.stderr, r.stderr
+    good = path.read_bytes()
+    for name, data, says in (("truncated", good[:-100], "truncated"),
+                             ("flipped", good[:200] + bytes([good[200] ^ 1]) + good[201:], "checksum")):
+        path.write_bytes(data)
+        r = resume("--checkpoint-dir", str(ck), "--resume")
+        assert r.returncode == 2 and str(path) in r.stderr and says in r.stderr, (name, r.stderr)
+        assert path.read_bytes() == data
+    r = resume("--resume")
+    assert r.returncode == 2 and "--resume needs --checkpoint-dir" in r.stderr, r.stderr
+    # the right hash: accepted (LCM opens on the namespace's lo)
+    proc.write_checkpoint(path, step=1234, pass_index=1, tag=_fnv1a(conf.read_bytes()))
+    p = subprocess.Popen(cosim.netns_command([daemon, "--config", str(conf), "--lcm-url",
+                                              cosim.LCM_URL, "--checkpoint-dir", str(ck),
+                                              "--resume"]), stderr=subprocess.PIPE, text=True)
+    time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=10)
+    assert "resuming from " + str(path) + " (stroke 1, step 1234)" in err, err
+    assert p.returncode == 0, (p.returncode, err)
