@@ -95,6 +95,8 @@ typedef struct procd {
   int64_t steps_cut;             /* process steps run */
   int64_t seq;                   /* force messages published (their step field) */
   int held;                      /* consecutive periods without a fresh axis state */
+  int have_cur;                  /* cur holds an accepted axis state */
+  int64_t steps_caught_up;       /* steps of a stroke cut late, when the next one began */
   int64_t detect_periods;        /* periods from the last fresh message to the safe stop */
   char stop_reason[120];
   int state_code;
@@ -500,11 +502,27 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
     }
     int64_t from = 0, to = 0;
     int ip = d->cur_pass;
+    int prc = 0;
     if (d->slot_new) {
       d->slot_new = 0;
       d->held = 0;
       since_rx = 0;
+      if (d->cur_pass >= 0 && d->have_cur && d->slot.pass_index != d->cur_pass &&
+          !(d->slot.flags & (GRINDMSG_AXIS_STATE_T_FLAG_HOLD | GRINDMSG_AXIS_STATE_T_FLAG_RETRACT))) {
+        /* The next stroke's first axis state superseded the last one(s) of this stroke (a
+         * stall): finish this stroke with the axis state in use before moving on, so that
+         * no step of it is left uncut. */
+        int64_t end = d->pass_start[d->cur_pass] +
+                      grind_pass_steps(&d->model, &d->passes[d->cur_pass]);
+        if (d->next_cut < end) {
+          prc = cut_steps(d, d->cur_pass, d->next_cut, end);
+          d->steps_cut += end - d->next_cut;
+          d->steps_caught_up += end - d->next_cut;
+          d->next_cut = end;
+        }
+      }
       d->cur = d->slot;
+      d->have_cur = 1;
       if (d->cur.flags & (GRINDMSG_AXIS_STATE_T_FLAG_HOLD | GRINDMSG_AXIS_STATE_T_FLAG_RETRACT)) {
         d->detect_periods = 0;
         rt_safe_stop(d, "the dynamics daemon announced feed hold / wheel retract");
@@ -516,7 +534,7 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
         checkpoint(d, d->cur.step, ip);
         grind_zbuffer_rebase(&d->model, d->state, d->cur.datum_z_m);
         d->cur_pass = ip;
-        d->next_cut = d->cur.step;
+        d->next_cut = d->pass_start[ip]; /* from its first step: none left out */
       }
       if (d->state_code == GRINDMSG_DAEMON_STATUS_T_STATE_READY)
         d->state_code = GRINDMSG_DAEMON_STATUS_T_STATE_RUNNING;
@@ -542,7 +560,7 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
     if (d->have_rx) {
       int64_t end = d->pass_start[ip] + grind_pass_steps(&d->model, &d->passes[ip]);
       if (to > end) to = end;
-      int rc = from < to ? cut_steps(d, ip, from, to) : 0;
+      int rc = prc < 0 ? prc : from < to ? cut_steps(d, ip, from, to) : 0;
       if (from < to) d->steps_cut += to - from;
       if (to > d->next_cut) d->next_cut = to;
       grindmsg_process_force_t* f = &d->last;
@@ -811,9 +829,11 @@ int main(int argc, char** argv) {
     if (rt_mode && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
                ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
-               "  \"rt_steps_cut\": %lld,\n  \"rt_forces_sent\": %lld,\n"
+               "  \"rt_steps_cut\": %lld,\n  \"rt_steps_caught_up\": %lld,\n"
+               "  \"rt_forces_sent\": %lld,\n"
                "  \"rt_detect_periods\": %lld,\n  \"safe_stop_reason\": \"%s\"",
                rt_json, (long long)d.nsub, d.hold_max, (long long)d.steps_cut,
+               (long long)d.steps_caught_up,
                (long long)d.seq, (long long)d.detect_periods, d.stop_reason);
     if (gd_write_status_json(status_out, NAME, d.state_code, d.next_step - 1, &d.k, d.message,
                              extra) < 0)

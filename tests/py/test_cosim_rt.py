@@ -42,7 +42,7 @@ SCRIPT = textwrap.dedent("""
                       mode="realtime", period_us=args["period_us"], kill=args["kill"],
                       kill_after_s=args["kill_after_s"], hold_periods=args["hold"],
                       restart_in_stroke=args["restart_in_stroke"], restart_delay_s=0.4,
-                      fuzz=args["fuzz"])
+                      fuzz=args["fuzz"], stall=args["stall"])
     steps = None if facts["records"] is None else int(facts["records"].shape[0])
     total = sum(n for _, _, n, _ in facts["info"]["jobs"])
     same_surface = None
@@ -57,14 +57,14 @@ SCRIPT = textwrap.dedent("""
 
 def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5,
          restart_in_stroke: int = -1, fuzz: int = 0, compare: bool = False,
-         overrides: dict | None = None) -> dict:
+         overrides: dict | None = None, stall: tuple[float, float] | None = None) -> dict:
     env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
            "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     arg = json.dumps({"overrides": overrides or OVERRIDES, "work": str(tmp_path / "work"),
                       "build": str(BUILD), "period_us": PERIOD_US, "kill": kill,
                       "kill_after_s": kill_after_s, "hold": hold,
                       "restart_in_stroke": restart_in_stroke, "fuzz": fuzz,
-                      "compare": compare})
+                      "compare": compare, "stall": stall})
     r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
                        env=env, timeout=100, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -170,4 +170,22 @@ def test_fuzz_in_real_time_daemons_keep_running_and_count(tmp_path):
     assert p["rx_bad_decode"] > 0 and p["rx_bad_value"] > 0 and p["rx_bad_step"] > 0, p
     assert d["rx_bad_decode"] > 0 and d["rx_bad_value"] > 0, d
     assert out["steps"] == out["total"]
+    assert out["same_surface"] is True
+
+
+def test_a_stall_across_a_stroke_end_is_held_and_caught_up(tmp_path):
+    # The process daemon is stopped (SIGSTOP) for 0.1 s from 40 ms before the end of
+    # stroke 0 (7,995 steps = 1,000 periods of 8 from its first axis state): the dynamics
+    # daemon holds the last force (hold limit 1000, no safe stop), goes on into stroke 1,
+    # and when the process daemon wakes the newest axis state in its slot is stroke 1's.
+    # Policy: the rest of stroke 0 is cut first with the axis state in use, then stroke 1
+    # begins; no step is left uncut.  On the rigid machine the process cuts the commanded
+    # path whatever the forces' lag, so the surface must equal the offline one bit for bit.
+    out = _run(tmp_path, hold=1000, compare=True, stall=(0.96, 0.1))
+    assert out["report"]["stalled"]["for_s"] >= 0.1
+    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+                                            "grind-dynamicsd": 0}, out["report"]
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["rt_steps_cut"] == out["total"], p
+    assert d["late"] >= 50, d                        # ~100 periods with a held force
     assert out["same_surface"] is True

@@ -230,13 +230,16 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int = 5, restart_in_stroke: int = -1,
-           restart_delay_s: float = 0.3) -> int:
+           restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None) -> int:
     """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
     In real-time mode (mode="realtime") both daemons get --mode realtime --period-us N;
     kill names a daemon to SIGKILL kill_after_s seconds after the start (a test of the
     peer-loss policy).  restart_in_stroke = N >= 0: once the process daemon's checkpoint
     of stroke N is on disk and restart_delay_s more have passed (so it dies mid-stroke),
-    it is SIGKILLed and a new one started with --resume (a test of the checkpoints)."""
+    it is SIGKILLed and a new one started with --resume (a test of the checkpoints).
+    stall = (at_s, for_s): at_s seconds after the process daemon's first checkpoint (its
+    first axis state) it is stopped (SIGSTOP) for for_s seconds (a test of the hold
+    policy: a stalled peer)."""
     d = daemon_paths(build)
     rt = (["--mode", "realtime", "--period-us", str(period_us), "--hold-periods",
            str(hold_periods)] if mode == "realtime" else [])
@@ -273,6 +276,18 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
         dyn = procs["grind-dynamicsd"]
+        if stall:
+            ck = ckdir / "stroke-0000.ckpt"
+            while not ck.exists() and dyn.poll() is None and time.monotonic() - t0 < timeout_s:
+                time.sleep(0.001)
+            t_ck = time.monotonic()
+            time.sleep(max(0.0, t_ck + stall[0] - time.monotonic()))
+            procs["grind-processd"].send_signal(signal.SIGSTOP)
+            t_stop = time.monotonic()
+            time.sleep(stall[1])
+            procs["grind-processd"].send_signal(signal.SIGCONT)
+            report["stalled"] = {"daemon": "grind-processd", "after_first_checkpoint_s": t_stop - t_ck,
+                                 "for_s": time.monotonic() - t_stop}
         if restart_in_stroke >= 0:
             ck = ckdir / f"stroke-{restart_in_stroke:04d}.ckpt"
             while not ck.exists() and dyn.poll() is None and time.monotonic() - t0 < timeout_s:
@@ -322,7 +337,7 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
 def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: float = 600,
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
-        restart_delay_s: float = 0.3) -> dict:
+        restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
@@ -346,7 +361,8 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             "--mode", mode, "--period-us", str(int(period_us)), "--kill", kill,
             "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods)),
             "--restart-in-stroke", str(int(restart_in_stroke)),
-            "--restart-delay-s", str(restart_delay_s)]
+            "--restart-delay-s", str(restart_delay_s),
+            *(["--stall", str(stall[0]), str(stall[1])] if stall else [])]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -514,9 +530,11 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--hold-periods", type=int, default=5)
     ap.add_argument("--restart-in-stroke", type=int, default=-1)
     ap.add_argument("--restart-delay-s", type=float, default=0.3)
+    ap.add_argument("--stall", type=float, nargs=2, default=None)
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
-                  a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s)
+                  a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
+                  tuple(a.stall) if a.stall else None)
 
 
 if __name__ == "__main__":
