@@ -12,8 +12,10 @@
  * stroke 0.01 mm deeper than the last, in the opposite direction).  As the daemons do, it
  * locks memory (mlockall) and runs SCHED_FIFO when permitted (a warning when not).
  *
- * Usage: grind-bench-rt [--seconds N] [--period-us N] [--prio P]
- *   each loop runs N seconds (default 60), so a run takes 2 N seconds.
+ * Usage: grind-bench-rt [--seconds N] [--period-us N] [--prio P] [--bare-only] [--json FILE]
+ *   each loop runs N seconds (default 60), so a run takes 2 N seconds; --bare-only runs
+ *   the bare loop alone (N seconds; bench/bench_cosim.py uses it as the baseline of the
+ *   co-simulation daemons), --json FILE also writes the figures to FILE as JSON.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -97,17 +99,36 @@ static double pct(int32_t* v, int64_t n, double q) {
   return 1e-3 * v[i];
 }
 
+/* One loop's figures as a JSON object (latencies and work in microseconds; the arrays
+ * are sorted).  with_work: add the work per period (the process loop). */
+static void json_loop(FILE* f, const char* name, stats* st, int with_work, const work* w,
+                      int last) {
+  fprintf(f, "  \"%s\": {\"periods\": %lld, \"latency_p50_us\": %.3f, \"latency_p99_us\": %.3f, "
+          "\"latency_max_us\": %.3f, \"deadline_misses\": %lld, \"deadlines_skipped\": %lld",
+          name, (long long)st->n, pct(st->lat, st->n, .5), pct(st->lat, st->n, .99),
+          st->n ? 1e-3 * st->lat[st->n - 1] : 0.0, (long long)st->misses, (long long)st->skipped);
+  if (with_work)
+    fprintf(f, ", \"work_p50_us\": %.3f, \"work_p99_us\": %.3f, \"work_max_us\": %.3f, "
+            "\"process_steps\": %lld, \"process_step_errors\": %lld",
+            pct(st->work, st->n, .5), pct(st->work, st->n, .99),
+            st->n ? 1e-3 * st->work[st->n - 1] : 0.0, (long long)w->steps, (long long)w->errors);
+  fprintf(f, "}%s\n", last ? "" : ",");
+}
+
 int main(int argc, char** argv) {
   setvbuf(stdout, NULL, _IOLBF, 0);
   double seconds = 60, period_us = 1000;
-  int prio = 80;
+  int prio = 80, bare_only = 0;
+  const char* json = NULL;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--seconds") && i + 1 < argc) seconds = atof(argv[++i]);
     else if (!strcmp(argv[i], "--period-us") && i + 1 < argc) period_us = atof(argv[++i]);
     else if (!strcmp(argv[i], "--prio") && i + 1 < argc) prio = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--bare-only")) bare_only = 1;
+    else if (!strcmp(argv[i], "--json") && i + 1 < argc) json = argv[++i];
     else {
-      fprintf(stderr, "usage: %s [--seconds N (60)] [--period-us N (1000)] [--prio P (80)]\n",
-              argv[0]);
+      fprintf(stderr, "usage: %s [--seconds N (60)] [--period-us N (1000)] [--prio P (80)] "
+              "[--bare-only] [--json FILE]\n", argv[0]);
       return 2;
     }
   }
@@ -138,17 +159,51 @@ int main(int argc, char** argv) {
   printf("grind-bench-rt: period %.0f us (%.1f Hz), %.0f s per loop, memory %s, %s (prio %d)\n",
          period_us, 1e6 / period_us, seconds, locked ? "locked" : "NOT locked",
          fifo ? "SCHED_FIFO" : "SCHED_OTHER", fifo ? prio : 0);
-  printf("process work: %lld grind_step sub-steps a period (dt = %.4g ms), grid %d x %d, "
-         "57 mm wheel on a 57 mm wide workpiece, a = 0.01 mm, Vw = 5 m/min, 1322 rpm\n",
-         (long long)nsub, 1e3 * c.dt_s, m.nx, m.ny);
+  if (!bare_only)
+    printf("process work: %lld grind_step sub-steps a period (dt = %.4g ms), grid %d x %d, "
+           "57 mm wheel on a 57 mm wide workpiece, a = 0.01 mm, Vw = 5 m/min, 1322 rpm\n",
+           (long long)nsub, 1e3 * c.dt_s, m.nx, m.ny);
   printf("running the bare loop (%.0f s) ...\n", seconds);
   loop(&bare, period_ns, seconds, NULL);
-  printf("running the process loop (%.0f s) ...\n", seconds);
-  loop(&proc, period_ns, seconds, &w);
+  if (!bare_only) {
+    printf("running the process loop (%.0f s) ...\n", seconds);
+    loop(&proc, period_ns, seconds, &w);
+  }
   stats* S[2] = {&bare, &proc};
   for (int i = 0; i < 2; i++) {
     qsort(S[i]->lat, (size_t)S[i]->n, 4, cmp);
     qsort(S[i]->work, (size_t)S[i]->n, 4, cmp);
+  }
+  if (json) {
+    FILE* f = fopen(json, "w");
+    if (!f) {
+      fprintf(stderr, "grind-bench-rt: %s: %s\n", json, strerror(errno));
+      grind_state_free(s);
+      return 1;
+    }
+    fprintf(f, "{\n  \"period_us\": %.3f,\n  \"seconds\": %.3f,\n  \"memory_locked\": %s,\n"
+            "  \"sched_fifo\": %s,\n  \"prio\": %d,\n  \"steps_per_period\": %lld,\n",
+            period_us, seconds, locked ? "true" : "false", fifo ? "true" : "false",
+            fifo ? prio : 0, (long long)nsub);
+    json_loop(f, "bare", &bare, 0, &w, bare_only);
+    if (!bare_only) json_loop(f, "process", &proc, 1, &w, 1);
+    fprintf(f, "}\n");
+    if (fclose(f) != 0) {
+      fprintf(stderr, "grind-bench-rt: %s: write failed\n", json);
+      grind_state_free(s);
+      return 1;
+    }
+  }
+  if (bare_only) {
+    printf("\n%-28s %14s\n", "", "bare loop");
+    printf("%-28s %14lld\n", "periods (wake-ups)", (long long)bare.n);
+    printf("%-28s %14.1f\n", "wake-up latency p50 [us]", pct(bare.lat, bare.n, .5));
+    printf("%-28s %14.1f\n", "wake-up latency p99 [us]", pct(bare.lat, bare.n, .99));
+    printf("%-28s %14.1f\n", "wake-up latency max [us]", 1e-3 * bare.lat[bare.n - 1]);
+    printf("%-28s %14lld\n", "deadline misses", (long long)bare.misses);
+    printf("%-28s %14lld\n", "deadlines skipped", (long long)bare.skipped);
+    grind_state_free(s);
+    return 0;
   }
   printf("\n%-28s %14s %14s\n", "", "bare loop", "process loop");
   printf("%-28s %14lld %14lld\n", "periods (wake-ups)", (long long)bare.n, (long long)proc.n);
