@@ -90,8 +90,7 @@ typedef struct dynd {
 /* The changing state at a stroke's start, for the rollback on RESUME. */
 typedef struct stroke_snap {
   int valid;
-  grind_loop loop;              /* whole struct: the borrowed pointers are the same */
-  double* x;                    /* structure state */
+  unsigned char* loop;          /* grind_loop_save: loop, structure and effects' state */
   int64_t rows;                 /* records written before the stroke */
   double t0;
   int64_t step;
@@ -284,23 +283,22 @@ static void write_row(FILE* rec, const dynd* d, double t, const grind_pose* cmd,
 typedef struct snapshots {
   stroke_snap* s;
   int n;                        /* strokes */
-  int ns;                       /* structure states */
   int64_t rows;                 /* records written so far */
 } snapshots;
 
 static int snapshots_make(snapshots* S, const dynd* d, int npasses) {
   S->n = npasses;
-  S->ns = d->mach.dyn ? grind_dyn_nstates(d->mach.dyn) : 0;
   S->rows = 0;
   S->s = calloc((size_t)npasses + 1, sizeof *S->s);
   if (!S->s) return -1;
+  size_t nb = grind_loop_save_bytes(&d->loop);
   for (int i = 0; i < npasses; i++)
-    if (S->ns > 0 && !(S->s[i].x = malloc((size_t)S->ns * sizeof(double)))) return -1;
+    if (!(S->s[i].loop = malloc(nb))) return -1;
   return 0;
 }
 
 static void snapshots_free(snapshots* S) {
-  for (int i = 0; S->s && i < S->n; i++) free(S->s[i].x);
+  for (int i = 0; S->s && i < S->n; i++) free(S->s[i].loop);
   free(S->s);
   S->s = NULL;
 }
@@ -309,8 +307,7 @@ static void snapshots_free(snapshots* S) {
 static void snapshot_take(const dynd* d, snapshots* S, int ip, double t0) {
   stroke_snap* sn = &S->s[ip];
   sn->valid = 1;
-  sn->loop = d->loop;
-  if (S->ns > 0) grind_dyn_get_state(d->mach.dyn, sn->x);
+  grind_loop_save(&d->loop, sn->loop);
   sn->rows = S->rows;
   sn->t0 = t0;
   sn->step = d->step;
@@ -331,8 +328,7 @@ static int rollback(dynd* d, snapshots* S, FILE* rec, int* ip, int64_t* k, doubl
     return -1;
   }
   stroke_snap* sn = &S->s[target];
-  d->loop = sn->loop;
-  if (S->ns > 0 && grind_dyn_set_state(d->mach.dyn, sn->x) < 0) {
+  if (grind_loop_restore(&d->loop, sn->loop) < 0) {
     snprintf(d->message, sizeof d->message, "rollback to stroke %d failed", target);
     return -2;
   }

@@ -28,6 +28,7 @@ int grind_loop_init(grind_loop* L, const grind_model* m, grind_state* s, grind_d
 
 int grind_loop_add_effect(grind_loop* L, const grind_effect* e) {
   if (L->neffects >= GRIND_LOOP_MAX_EFFECTS) return GRIND_ERANGE;
+  if (e->state_bytes > 0 && (!e->save || !e->restore)) return GRIND_EINVAL;
   L->effects[L->neffects++] = *e;
   return GRIND_OK;
 }
@@ -42,6 +43,66 @@ void grind_loop_reset(grind_loop* L) {
   for (int i = 0; i < L->neffects; i++)
     if (L->effects[i].reset) L->effects[i].reset(L->effects[i].self);
   if (L->dyn) grind_dyn_reset(L->dyn);
+}
+
+/* The loop's own changing part, as it goes into a snapshot. */
+typedef struct loop_part {
+  int64_t step;
+  double t_s, wheel_angle_rad, u_prev[2], u_effects[2];
+  grind_loop_out out;
+} loop_part;
+
+size_t grind_loop_save_bytes(const grind_loop* L) {
+  size_t n = sizeof(loop_part);
+  if (L->dyn) n += (size_t)grind_dyn_nstates(L->dyn) * sizeof(double);
+  for (int i = 0; i < L->neffects; i++) n += L->effects[i].state_bytes;
+  return n;
+}
+
+/* Layout: loop_part, the structure's states (doubles: loop_part's size is a multiple of
+ * 8, so they are aligned when buf is), then each stateful effect's bytes (any alignment:
+ * effects copy with memcpy). */
+void grind_loop_save(const grind_loop* L, void* buf) {
+  unsigned char* b = buf;
+  loop_part p = {L->step, L->t_s, L->wheel_angle_rad, {L->u_prev[0], L->u_prev[1]},
+                 {L->u_effects[0], L->u_effects[1]}, L->out};
+  memcpy(b, &p, sizeof p);
+  b += sizeof p;
+  if (L->dyn) {
+    grind_dyn_get_state(L->dyn, (double*)(void*)b);
+    b += (size_t)grind_dyn_nstates(L->dyn) * sizeof(double);
+  }
+  for (int i = 0; i < L->neffects; i++)
+    if (L->effects[i].state_bytes) {
+      L->effects[i].save(L->effects[i].self, b);
+      b += L->effects[i].state_bytes;
+    }
+}
+
+int grind_loop_restore(grind_loop* L, const void* buf) {
+  const unsigned char* b = buf;
+  loop_part p;
+  memcpy(&p, b, sizeof p);
+  b += sizeof p;
+  if (L->dyn) {
+    int rc = grind_dyn_set_state(L->dyn, (const double*)(const void*)b);
+    if (rc < 0) return rc;
+    b += (size_t)grind_dyn_nstates(L->dyn) * sizeof(double);
+  }
+  L->step = p.step;
+  L->t_s = p.t_s;
+  L->wheel_angle_rad = p.wheel_angle_rad;
+  L->u_prev[0] = p.u_prev[0];
+  L->u_prev[1] = p.u_prev[1];
+  L->u_effects[0] = p.u_effects[0];
+  L->u_effects[1] = p.u_effects[1];
+  L->out = p.out;
+  for (int i = 0; i < L->neffects; i++)
+    if (L->effects[i].state_bytes) {
+      L->effects[i].restore(L->effects[i].self, b);
+      b += L->effects[i].state_bytes;
+    }
+  return GRIND_OK;
 }
 
 static grind_loop_ctx context(const grind_loop* L, const grind_pose* cmd) {
@@ -165,7 +226,7 @@ static void unbalance_force(void* self, const grind_loop_ctx* c, double u[2]) {
 }
 
 grind_effect grind_effect_unbalance(grind_unbalance* u) {
-  grind_effect e = {"unbalance", u, NULL, NULL, unbalance_force, NULL};
+  grind_effect e = {.name = "unbalance", .self = u, .force = unbalance_force};
   return e;
 }
 
@@ -177,7 +238,7 @@ static void runout_pose(void* self, const grind_loop_ctx* c, grind_pose* p) {
 }
 
 grind_effect grind_effect_runout(grind_runout* r) {
-  grind_effect e = {"runout", r, runout_pose, NULL, NULL, NULL};
+  grind_effect e = {.name = "runout", .self = r, .pose = runout_pose};
   return e;
 }
 

@@ -30,3 +30,10 @@ target_link_libraries(test_linalg PRIVATE grind::grind_static)
 target_include_directories(test_linalg PRIVATE ${PROJECT_SOURCE_DIR}/libgrind/src)
 target_compile_options(test_linalg PRIVATE -Werror)
 add_test(NAME dyn_linalg COMMAND test_linalg)
+
+# The loop's snapshot (grind_loop_save/restore) with a stateful effect: resumes bit for bit.
+add_executable(test_loop_snapshot ${CMAKE_CURRENT_LIST_DIR}/test_loop_snapshot.c)
+target_link_libraries(test_loop_snapshot PRIVATE grind::grind)
+target_compile_options(test_loop_snapshot PRIVATE -Werror)
+target_compile_definitions(test_loop_snapshot PRIVATE _DEFAULT_SOURCE)
+add_test(NAME loop_snapshot COMMAND test_loop_snapshot)

@@ -267,7 +267,8 @@ def filter_tau_eq11(vw: float, dy: float, keep_hz: float, min_ratio: float) -> t
 
 class Effect(C.Structure):
     _fields_ = [("name", C.c_char_p), ("self", C.c_void_p), ("pose", C.c_void_p),
-                ("compliance", C.c_void_p), ("force", C.c_void_p), ("reset", C.c_void_p)]
+                ("compliance", C.c_void_p), ("force", C.c_void_p), ("reset", C.c_void_p),
+                ("state_bytes", C.c_size_t), ("save", C.c_void_p), ("restore", C.c_void_p)]
 
 
 class LoopOut(C.Structure):

@@ -53,6 +53,13 @@ typedef struct grind_effect {
   void (*force)(void* self, const grind_loop_ctx* c, double u[2]);
   /* Back to the initial state (grind_loop_reset). */
   void (*reset)(void* self);
+  /* A stateful effect (wheel wear, thermal growth) has state_bytes > 0 and both hooks:
+   * they copy its changing state out and back (memcpy: buf may be unaligned) for
+   * grind_loop_save / grind_loop_restore (the co-simulation's rollback after a restart);
+   * they must not allocate.  A stateless one: 0 and NULL. */
+  size_t state_bytes;
+  void (*save)(const void* self, void* buf);
+  void (*restore)(void* self, const void* buf);
 } grind_effect;
 
 #define GRIND_LOOP_MAX_EFFECTS 16
@@ -86,11 +93,22 @@ typedef struct grind_loop {
 /* Sets up L for the model, process state and (optional) structure; allocates nothing. */
 GRIND_API int grind_loop_init(grind_loop* L, const grind_model* m, grind_state* s,
                               grind_dyn* dyn, char* err, size_t errsz);
-/* Registers an effect (copied); GRIND_ERANGE when GRIND_LOOP_MAX_EFFECTS are in. */
+/* Registers an effect (copied); GRIND_ERANGE when GRIND_LOOP_MAX_EFFECTS are in,
+ * GRIND_EINVAL for state_bytes > 0 without both save and restore. */
 GRIND_API int grind_loop_add_effect(grind_loop* L, const grind_effect* e);
 /* Loop counters, wheel angle and effects back to the start; also resets the structure
  * (but not the process state, which has its own reset). */
 GRIND_API void grind_loop_reset(grind_loop* L);
+
+/* Snapshots of the loop's changing part: its counters, wheel angle and pending forces,
+ * the structure's state and every effect's state (the process state has its own,
+ * grind_checkpoint_write).  grind_loop_save_bytes tells the size; save and restore
+ * allocate nothing (real-time safe).  Restoring a snapshot and stepping on gives the same
+ * numbers, bit for bit, as the run that took it.  restore returns GRIND_EINVAL (and
+ * changes nothing of the structure) if the saved structure state is not finite. */
+GRIND_API size_t grind_loop_save_bytes(const grind_loop* L);
+GRIND_API void grind_loop_save(const grind_loop* L, void* buf);
+GRIND_API int grind_loop_restore(grind_loop* L, const void* buf);
 
 /* One closed-loop step at the commanded pose.  Returns 0; GRIND_ENUMERIC when the
  * process refused the pose, the structure's advance failed, or the displacement left
