@@ -227,6 +227,13 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
     return sent
 
 
+def _raise_priority() -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, -10)
+    except OSError:
+        pass   # not permitted: the default priority
+
+
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int = 5, restart_in_stroke: int = -1,
@@ -251,9 +258,11 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
     report: dict = {"lcm_url": LCM_URL, "namespace": "private (unshare --net), lo only"}
     try:
         with open(work / "lcm-logger.txt", "w") as lo:
+            # The logger cannot ask for a lost datagram again: it runs at a higher priority
+            # than the daemons (nice -10, root), so that it keeps draining its socket.
             procs["lcm-logger"] = subprocess.Popen(
                 [LCM_LOGGER, f"--lcm-url={LCM_URL}", "--quiet", str(log)], stdout=lo,
-                stderr=subprocess.STDOUT, env=env)
+                stderr=subprocess.STDOUT, env=env, preexec_fn=_raise_priority)
         while not log.exists() and time.monotonic() - t0 < 5:
             time.sleep(0.01)
         time.sleep(0.2)   # the logger subscribes after opening its file
