@@ -237,7 +237,8 @@ def _raise_priority() -> None:
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int = 5, restart_in_stroke: int = -1,
-           restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None) -> int:
+           restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
+           checkpoints: bool = True) -> int:
     """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
     In real-time mode (mode="realtime") both daemons get --mode realtime --period-us N;
     kill names a daemon to SIGKILL kill_after_s seconds after the start (a test of the
@@ -270,8 +271,9 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
         ckdir.mkdir(exist_ok=True)
         pargv = [str(d["grind-processd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--surface-out", str(work / "surface.f64"),
-                 "--status-out", str(work / "processd.json"), "--checkpoint-dir", str(ckdir),
-                 "--keep-checkpoints", "0", *rt]
+                 "--status-out", str(work / "processd.json"), *rt,
+                 *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
+                   if checkpoints else [])]
         with open(work / "processd.txt", "w") as po:
             procs["grind-processd"] = subprocess.Popen(pargv, stdout=po,
                                                        stderr=subprocess.STDOUT, env=env)
@@ -346,7 +348,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
 def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: float = 600,
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
-        restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None) -> dict:
+        restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
+        checkpoints: bool = True) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
@@ -371,7 +374,8 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods)),
             "--restart-in-stroke", str(int(restart_in_stroke)),
             "--restart-delay-s", str(restart_delay_s),
-            *(["--stall", str(stall[0]), str(stall[1])] if stall else [])]
+            *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
+            *([] if checkpoints else ["--no-checkpoints"])]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -480,6 +484,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="real time: use a held peer message for at most H periods, then "
                         "a safe stop (default 5)")
     p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
+    p.add_argument("--no-checkpoints", action="store_true",
+                   help="no surface checkpoints (they cost a z-buffer of disk per stroke; "
+                        "without them summary.json has no per-stroke actual infeed)")
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_cosim)
 
@@ -499,7 +506,8 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         if not 10 <= args.period_us <= 1_000_000:
             raise cfgmod.ConfigError(f"--period-us {args.period_us}: expected 10..1000000")
         facts = run(cfg, work, timeout_s=args.timeout_s, mode=args.mode,
-                    period_us=args.period_us, hold_periods=args.hold_periods)
+                    period_us=args.period_us, hold_periods=args.hold_periods,
+                    checkpoints=not args.no_checkpoints)
         res = result_of(cfg, facts)
         summ = outputs.summary(res)
         summ["wall_time_s"] = facts["wall_s"]
@@ -540,10 +548,11 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--restart-in-stroke", type=int, default=-1)
     ap.add_argument("--restart-delay-s", type=float, default=0.3)
     ap.add_argument("--stall", type=float, nargs=2, default=None)
+    ap.add_argument("--no-checkpoints", action="store_true")
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
-                  tuple(a.stall) if a.stall else None)
+                  tuple(a.stall) if a.stall else None, not a.no_checkpoints)
 
 
 if __name__ == "__main__":
