@@ -385,17 +385,22 @@ int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, gr
     char name[32];
     int off = 0;
     if (sscanf(kv->value, "%31s %n", name, &off) != 1) off = 0;
-    double v[3];
+    double v[4];
     grind_effect e;
-    if (!strcmp(name, "unbalance") && gd_parse_doubles(kv->value + off, v, 3) == 0) {
+    if (!strcmp(name, "servo") && gd_parse_doubles(kv->value + off, v, 4) == 0 && v[0] > 0 &&
+        v[1] > 0 && v[2] >= 0 && v[2] <= 1 && v[3] > 0) {
+      mach->servo[i] = (grind_servo){v[0], v[1], v[2], v[3], {0, {0, 0}, {0, 0}, {0, 0}}};
+      e = grind_effect_servo(&mach->servo[i]);
+    } else if (!strcmp(name, "unbalance") && gd_parse_doubles(kv->value + off, v, 3) == 0) {
       mach->unbalance[i] = (grind_unbalance){v[0], v[1], v[2]};
       e = grind_effect_unbalance(&mach->unbalance[i]);
     } else if (!strcmp(name, "runout") && gd_parse_doubles(kv->value + off, v, 2) == 0) {
       mach->runout[i] = (grind_runout){v[0], v[1]};
       e = grind_effect_runout(&mach->runout[i]);
     } else {
-      errf(err, errsz, "%s:%d: effect = '%.60s': expected 'unbalance e_m mass_kg phase_rad' "
-           "or 'runout amplitude_m phase_rad'", c->path, kv->line, kv->value);
+      errf(err, errsz, "%s:%d: effect = '%.60s': expected 'servo kv_per_s bandwidth_hz "
+           "feedforward(0..1) max_velocity_m_per_s' (all > 0), 'unbalance e_m mass_kg "
+           "phase_rad' or 'runout amplitude_m phase_rad'", c->path, kv->line, kv->value);
       return -1;
     }
     grind_loop_add_effect(L, &e);

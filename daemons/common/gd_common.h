@@ -77,6 +77,7 @@ typedef struct gd_machine {
   grind_dyn* dyn;
   grind_unbalance unbalance[GRIND_LOOP_MAX_EFFECTS];
   grind_runout runout[GRIND_LOOP_MAX_EFFECTS];
+  grind_servo servo[GRIND_LOOP_MAX_EFFECTS];
   double diverge_limit_m;
 } gd_machine;
 int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, grind_loop* L,

@@ -242,4 +242,49 @@ grind_effect grind_effect_runout(grind_runout* r) {
   return e;
 }
 
+static void servo_pose(void* self, const grind_loop_ctx* c, grind_pose* p) {
+  grind_servo* s = self;
+  grind_servo_state* st = &s->st;
+  const double set[2] = {c->cmd->y_m, c->cmd->z_m};
+  const double dt = c->model->cfg.dt_s, vmax = s->max_velocity_m_per_s;
+  const double a = -expm1(-2.0 * M_PI * s->velocity_bandwidth_hz * dt);
+  double seen[2];
+  for (int i = 0; i < 2; i++) {
+    double ds = set[i] - st->set_prev_m[i];
+    if (st->started == 0 || fabs(ds) > vmax * dt) { /* the first step, or a repositioning */
+      st->x_m[i] = set[i];
+      st->v_m_per_s[i] = 0;
+      ds = 0;
+    }
+    /* the process sees where the axis is at the step's start; the drive then moves it
+     * over the step with the command sampled now */
+    seen[i] = st->x_m[i];
+    double vcmd = s->kv_per_s * (set[i] - st->x_m[i]) + s->feedforward * ds / dt;
+    if (vcmd > vmax) vcmd = vmax;
+    if (vcmd < -vmax) vcmd = -vmax;
+    st->v_m_per_s[i] += a * (vcmd - st->v_m_per_s[i]);
+    st->x_m[i] += dt * st->v_m_per_s[i];
+    st->set_prev_m[i] = set[i];
+  }
+  st->started = 1;
+  p->y_m += seen[0] - set[0];
+  p->z_m += seen[1] - set[1];
+}
+
+static void servo_reset(void* self) { memset(&((grind_servo*)self)->st, 0, sizeof(grind_servo_state)); }
+static void servo_save(const void* self, void* buf) {
+  memcpy(buf, &((const grind_servo*)self)->st, sizeof(grind_servo_state));
+}
+static void servo_restore(void* self, const void* buf) {
+  memcpy(&((grind_servo*)self)->st, buf, sizeof(grind_servo_state));
+}
+
+grind_effect grind_effect_servo(grind_servo* s) {
+  servo_reset(s);
+  grind_effect e = {.name = "servo", .self = s, .pose = servo_pose, .reset = servo_reset,
+                    .state_bytes = sizeof(grind_servo_state), .save = servo_save,
+                    .restore = servo_restore};
+  return e;
+}
+
 size_t grind_sizeof_loop(void) { return sizeof(grind_loop); }

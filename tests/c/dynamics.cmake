@@ -37,3 +37,10 @@ target_link_libraries(test_loop_snapshot PRIVATE grind::grind)
 target_compile_options(test_loop_snapshot PRIVATE -Werror)
 target_compile_definitions(test_loop_snapshot PRIVATE _DEFAULT_SOURCE)
 add_test(NAME loop_snapshot COMMAND test_loop_snapshot)
+
+# The feed-drive effect (grind_effect_servo) against its continuous model's closed forms.
+add_executable(test_servo ${CMAKE_CURRENT_LIST_DIR}/test_servo.c)
+target_link_libraries(test_servo PRIVATE grind::grind)
+target_compile_options(test_servo PRIVATE -Werror)
+target_compile_definitions(test_servo PRIVATE _DEFAULT_SOURCE)
+add_test(NAME loop_servo COMMAND test_servo)

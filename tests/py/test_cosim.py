@@ -46,8 +46,9 @@ direction_yz = [-0.2, 0.98]
 """
 
 # Two strokes (two infeed levels, alternating direction: rebase, both directions), a
-# compliant two-mode machine, unbalance, run-out and an initial waviness: every path.
-OVERRIDES = {"workpiece.length_mm": 16.0, "workpiece.width_mm": 57.0,
+# compliant two-mode machine, servo feed drives, unbalance, run-out and an initial
+# waviness: every path.
+OVERRIDES = {"drives.servo": True, "workpiece.length_mm": 16.0, "workpiece.width_mm": 57.0,
              "programme.passes": 2, "programme.infeed_mm": 0.01,
              "unbalance.eccentricity_um": 80.0, "runout.amplitude_um": 2.0,
              "workpiece.initial_waviness_um": 1.0,

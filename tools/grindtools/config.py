@@ -92,6 +92,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "amplitude_um": _num(0, 10000, lo_open=False),
         "phase_deg": _num(-360, 360, lo_open=False),
     },
+    "drives": {
+        "servo": BOOL,
+        "kv_per_s": _num(0, 10000),
+        "velocity_bandwidth_hz": _num(0, 100000),
+        "feedforward": _num(0, 1, lo_open=False),
+        "max_velocity_m_per_min": _num(0, 10000),
+    },
     "surface": {
         "lambda_c_mm": _num(0, 1000),
         "lambda_f_mm": _num(0, 10000),

@@ -144,7 +144,10 @@ def run_config(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
                       "sparse.C = " + " ".join(_h(x) for x in np.asarray(mf.Cm, float).ravel())]
     else:
         lines.append("machine.kind = none")
-    ub, ro = cfg["unbalance"], cfg["runout"]          # sim.run's order: unbalance, run-out
+    ub, ro, dr = cfg["unbalance"], cfg["runout"], cfg["drives"]  # sim.run's order
+    if dr["servo"]:
+        lines.append(f"effect = servo {_h(dr['kv_per_s'])} {_h(dr['velocity_bandwidth_hz'])} "
+                     f"{_h(dr['feedforward'])} {_h(dr['max_velocity_m_per_min'] / 60.0)}")
     if ub["eccentricity_um"] > 0:
         lines.append(f"effect = unbalance {_h(ub['eccentricity_um'] * 1e-6)} "
                      f"{_h(ub['wheel_mass_kg'])} {_h(math.radians(ub['phase_deg']))}")

@@ -297,6 +297,12 @@ class Runout(C.Structure):
     _fields_ = [("amplitude_m", C.c_double), ("phase_rad", C.c_double)]
 
 
+class Servo(C.Structure):
+    _fields_ = [("kv_per_s", C.c_double), ("velocity_bandwidth_hz", C.c_double),
+                ("feedforward", C.c_double), ("max_velocity_m_per_s", C.c_double),
+                ("st", C.c_double * 7)]
+
+
 def _bind_loop() -> C.CDLL:
     L = lib()
     if not getattr(L, "_loop_bound", False):
@@ -312,6 +318,7 @@ def _bind_loop() -> C.CDLL:
         L.grind_loop_run_pass.argtypes = [P(Loop), P(Pass), C.c_int64, C.c_int64, C.c_double, P(C.c_double)]
         L.grind_effect_unbalance.restype, L.grind_effect_unbalance.argtypes = Effect, [P(Unbalance)]
         L.grind_effect_runout.restype, L.grind_effect_runout.argtypes = Effect, [P(Runout)]
+        L.grind_effect_servo.restype, L.grind_effect_servo.argtypes = Effect, [P(Servo)]
         L.grind_zbuffer_set_heights.restype = None
         L.grind_zbuffer_set_heights.argtypes = [P(Model), P(State), P(C.c_double)]
         L._loop_bound = True
@@ -337,6 +344,14 @@ class ClosedLoop:
         self._keep.append(ub)
         e = _bind_loop().grind_effect_unbalance(C.byref(ub))
         _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e))
+
+    def add_servo(self, kv_per_s: float, bandwidth_hz: float, feedforward: float,
+                  max_velocity_m_per_s: float) -> None:
+        s = Servo(kv_per_s, bandwidth_hz, feedforward, max_velocity_m_per_s)
+        self._keep.append(s)
+        e = _bind_loop().grind_effect_servo(C.byref(s))
+        if _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e)):
+            raise GrindError("grind_loop_add_effect refused the servo")
 
     def add_runout(self, amplitude_m: float, phase_rad: float) -> None:
         r = Runout(amplitude_m, phase_rad)

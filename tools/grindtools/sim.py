@@ -188,7 +188,10 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     structure = _structure(cfg, si)
     loop = native.ClosedLoop(proc, structure.handle if structure else None,
                              structure.mf.diverge_limit_m if structure else 1e-3)
-    ub, ro = cfg["unbalance"], cfg["runout"]
+    ub, ro, dr = cfg["unbalance"], cfg["runout"], cfg["drives"]
+    if dr["servo"]:                 # first: the axes' positions, then the wheel's effects
+        loop.add_servo(dr["kv_per_s"], dr["velocity_bandwidth_hz"], dr["feedforward"],
+                       dr["max_velocity_m_per_min"] / 60.0)
     if ub["eccentricity_um"] > 0:
         loop.add_unbalance(ub["eccentricity_um"] * 1e-6, ub["wheel_mass_kg"],
                            math.radians(ub["phase_deg"]))

@@ -153,6 +153,31 @@ typedef struct grind_runout {
 } grind_runout;
 GRIND_API grind_effect grind_effect_runout(grind_runout* r);
 
+/* Feed drives: the table (Y) and infeed (Z) axes follow the programme's setpoints through
+ * a CNC cascade instead of exactly: a proportional position loop of gain kv (the Kv
+ * factor; 1 m/min per mm = 16.67 1/s) with velocity feed-forward ff, the velocity command
+ * limited to max_velocity, and a velocity loop of first-order bandwidth f_v:
+ *     v_cmd = clamp(kv (x_set - x) + ff v_set, +-v_max),  dv/dt = 2 pi f_v (v_cmd - v),
+ *     dx/dt = v,
+ * stepped once a loop step (v exactly for v_cmd held over the step, then x += dt v).  At
+ * constant setpoint speed the following error settles to v_set (1 - ff) / kv.  The
+ * process sees the axis positions: the pose moves by x - x_set.  A setpoint step larger
+ * than v_max dt (a stroke that starts elsewhere) is a repositioning the CNC did between
+ * strokes: the axis starts there, at rest.  X (cross-feed, held during a stroke) is not
+ * modelled.  The state (positions, velocities, last setpoints) is saved with the loop. */
+typedef struct grind_servo_state {
+  double started;               /* 0 before the first step */
+  double x_m[2], v_m_per_s[2], set_prev_m[2];   /* Y, Z */
+} grind_servo_state;
+typedef struct grind_servo {
+  double kv_per_s;              /* > 0 */
+  double velocity_bandwidth_hz; /* > 0 */
+  double feedforward;           /* 0..1 */
+  double max_velocity_m_per_s;  /* > 0 */
+  grind_servo_state st;         /* zeroed by grind_effect_servo and by the loop's reset */
+} grind_servo;
+GRIND_API grind_effect grind_effect_servo(grind_servo* s);
+
 #ifdef __cplusplus
 }
 #endif
