@@ -87,13 +87,12 @@ typedef struct dynd {
   int64_t rollbacks, steps_redone, safe_stops;
 } dynd;
 
-/* The changing state at a stroke's start, for the rollback on RESUME. */
+/* The changing state at a stroke's start, for the rollback on RESUME.  Its step is the
+ * stroke's first (pass_start), which is also the number of record rows before it. */
 typedef struct stroke_snap {
   int valid;
   unsigned char* loop;          /* grind_loop_save: loop, structure and effects' state */
-  int64_t rows;                 /* records written before the stroke */
-  double t0;
-  int64_t step;
+  double t0;                    /* the record's time at the stroke start (accumulated) */
 } stroke_snap;
 
 static int force_valid(const grindmsg_process_force_t* f) {
@@ -283,12 +282,10 @@ static void write_row(FILE* rec, const dynd* d, double t, const grind_pose* cmd,
 typedef struct snapshots {
   stroke_snap* s;
   int n;                        /* strokes */
-  int64_t rows;                 /* records written so far */
 } snapshots;
 
 static int snapshots_make(snapshots* S, const dynd* d, int npasses) {
   S->n = npasses;
-  S->rows = 0;
   S->s = calloc((size_t)npasses + 1, sizeof *S->s);
   if (!S->s) return -1;
   size_t nb = grind_loop_save_bytes(&d->loop);
@@ -308,9 +305,7 @@ static void snapshot_take(const dynd* d, snapshots* S, int ip, double t0) {
   stroke_snap* sn = &S->s[ip];
   sn->valid = 1;
   grind_loop_save(&d->loop, sn->loop);
-  sn->rows = S->rows;
   sn->t0 = t0;
-  sn->step = d->step;
 }
 
 /* Rolls the loop, structure and record back to the start of the stroke whose first step
@@ -320,7 +315,7 @@ static void snapshot_take(const dynd* d, snapshots* S, int ip, double t0) {
 static int rollback(dynd* d, snapshots* S, FILE* rec, int* ip, int64_t* k, double* t0) {
   int target = -1, upto = *ip;
   for (int i = 0; i <= upto && i < S->n; i++)
-    if (S->s[i].valid && S->s[i].step == d->resume_req) target = i;
+    if (S->s[i].valid && d->pass_start[i] == d->resume_req) target = i;
   d->last_resume_session = d->resume_session;
   d->resume_req = -1;
   if (target < 0) {
@@ -328,24 +323,24 @@ static int rollback(dynd* d, snapshots* S, FILE* rec, int* ip, int64_t* k, doubl
     return -1;
   }
   stroke_snap* sn = &S->s[target];
+  const int64_t step = d->pass_start[target];
   if (grind_loop_restore(&d->loop, sn->loop) < 0) {
     snprintf(d->message, sizeof d->message, "rollback to stroke %d failed", target);
     return -2;
   }
   if (rec && (fflush(rec) != 0 ||
-              ftruncate(fileno(rec), (off_t)(sn->rows * (int64_t)(GRIND_REC_NCOLS * sizeof(double)))) != 0 ||
+              ftruncate(fileno(rec), (off_t)(step * (int64_t)(GRIND_REC_NCOLS * sizeof(double)))) != 0 ||
               fseek(rec, 0, SEEK_END) != 0)) {
     snprintf(d->message, sizeof d->message, "rollback: cannot truncate the record: %s",
              strerror(errno));
     return -2;
   }
   d->rollbacks++;
-  d->steps_redone += d->step - sn->step;
+  d->steps_redone += d->step - step;
   fprintf(stderr, NAME ": the process daemon resumed from its checkpoint of stroke %d: "
-          "rolled back from step %lld to %lld\n", target, (long long)d->step, (long long)sn->step);
-  S->rows = sn->rows;
+          "rolled back from step %lld to %lld\n", target, (long long)d->step, (long long)step);
   *t0 = sn->t0;
-  d->step = sn->step;
+  d->step = step;
   *ip = target;
   *k = 0;
   return 0;
@@ -465,10 +460,7 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
         grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
       }
       lrc = grind_loop_end(&d->loop, &raw);
-      if (rec) {
-        write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &cmd, &latest);
-        S->rows++;
-      }
+      if (rec) write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &cmd, &latest);
       d->step++;
     }
     if (lrc < 0) {
@@ -706,10 +698,7 @@ int main(int argc, char** argv) {
                         d.force.raw[4], d.force.raw[5], d.force.raw[6], d.force.raw[7],
                         d.force.raw[8]};
     int lrc = grind_loop_end(&d.loop, &raw);
-    if (rec) { /* the columns grind_loop_run_pass records */
-      write_row(rec, &d, t0 + (double)k * m->cfg.dt_s, &cmd, &d.force);
-      S.rows++;
-    }
+    if (rec) write_row(rec, &d, t0 + (double)k * m->cfg.dt_s, &cmd, &d.force); /* as grind_loop_run_pass */
     d.step++;
     if (lrc < 0) {
       snprintf(d.message, sizeof d.message, "the structure diverged at step %lld "

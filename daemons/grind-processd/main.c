@@ -129,9 +129,7 @@ typedef struct procd {
 #define SNAP_TILE 256
 #define SNAP_TILES_PER_PERIOD 4
 
-/* Takes the profile of stroke `pass` (just ground) under its wheel centre, as sim.py's
- * profile_m, for publishing.  A profile still pending is published whole first. */
-static void snapshot_take(procd* d, int pass, int64_t last_step);
+/* Publishes up to max_tiles tiles of the pending profile (all when max_tiles <= 0). */
 static void snapshot_pump(procd* d, int max_tiles) {
   for (int t = 0; d->snap_offset >= 0 && (max_tiles <= 0 || t < max_tiles); t++) {
     grindmsg_surface_snapshot_t m;
@@ -154,6 +152,8 @@ static void snapshot_pump(procd* d, int max_tiles) {
   }
 }
 
+/* Takes the profile of stroke `pass` (just ground) under its wheel centre, as sim.py's
+ * profile_m, for publishing.  A profile still pending is published whole first. */
 static void snapshot_take(procd* d, int pass, int64_t last_step) {
   if (pass < 0 || pass >= d->npasses) return;
   if (d->snap_offset >= 0) snapshot_pump(d, 0);

@@ -4,6 +4,7 @@ the paper's closed forms independently of the code under test."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import subprocess
 import sys
@@ -86,3 +87,20 @@ def cosim_marks(timeout_s: int) -> list:
                            reason="needs root and unshare for a private network namespace"),
         pytest.mark.timeout(timeout_s),
     ]
+
+
+def cosim_env() -> dict[str, str]:
+    """The environment of a co-simulation subprocess: the tools, and the daemons' build
+    and its libgrind.so (GRIND_LIB), so that sim and daemons run the same library."""
+    return {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
+            "GRIND_LIB": str(COSIM_BUILD / "libgrind" / "libgrind.so"),
+            "GRIND_BUILD": str(COSIM_BUILD)}
+
+
+def run_json_script(argv: list[str], timeout_s: float) -> dict:
+    """Runs argv (a Python script that prints one JSON line last) with cosim_env(); the
+    script must succeed; returns that JSON."""
+    r = subprocess.run(argv, capture_output=True, text=True, env=cosim_env(), timeout=timeout_s,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])

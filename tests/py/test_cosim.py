@@ -16,9 +16,8 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
 
-from conftest import COSIM_BUILD, cosim_marks
+from conftest import COSIM_BUILD, cosim_env, cosim_marks, run_json_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -92,14 +91,9 @@ def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: st
     mfile = tmp_path / "machine.toml"
     mfile.write_text(machine)
     over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
-           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
                       "fuzz": fuzz, "restart_in_stroke": restart_in_stroke})
-    r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
-                       env=env, timeout=280, cwd=ROOT)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return run_json_script([sys.executable, "-c", SCRIPT, arg], 280)
 
 
 def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
@@ -212,12 +206,10 @@ def test_cosim_command_writes_what_sim_writes(tmp_path):
     common = ["--set", "workpiece.length_mm=60", "--set", "workpiece.width_mm=57",
               "--set", "programme.passes=2", "--set", "unbalance.eccentricity_um=80",
               "--quiet"]
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
-           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     for cmd in ("sim", "cosim"):
         r = subprocess.run([sys.executable, "-m", "grindtools", cmd, "--out",
                             str(tmp_path / cmd), *common], capture_output=True, text=True,
-                           env=env, timeout=250, cwd=ROOT)
+                           env=cosim_env(), timeout=250, cwd=ROOT)
         assert r.returncode == 0, r.stderr[-2000:]
     s, c = tmp_path / "sim", tmp_path / "cosim"
     for f in ("forces.csv", "waviness.csv"):

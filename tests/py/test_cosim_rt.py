@@ -10,14 +10,13 @@ daemons built (GRIND_BUILD, else build/, else build-lcm/)."""
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
 import pytest
 
-from conftest import COSIM_BUILD, cosim_marks
+from conftest import COSIM_BUILD, cosim_marks, run_json_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -58,17 +57,12 @@ SCRIPT = textwrap.dedent("""
 def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5,
          restart_in_stroke: int = -1, fuzz: int = 0, compare: bool = False,
          overrides: dict | None = None, stall: tuple[float, float] | None = None) -> dict:
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
-           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     arg = json.dumps({"overrides": overrides or OVERRIDES, "work": str(tmp_path / "work"),
                       "build": str(BUILD), "period_us": PERIOD_US, "kill": kill,
                       "kill_after_s": kill_after_s, "hold": hold,
                       "restart_in_stroke": restart_in_stroke, "fuzz": fuzz,
                       "compare": compare, "stall": stall})
-    r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
-                       env=env, timeout=100, cwd=ROOT)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return run_json_script([sys.executable, "-c", SCRIPT, arg], 100)
 
 
 def test_realtime_run_completes_loses_nothing_and_counts_misses(tmp_path):

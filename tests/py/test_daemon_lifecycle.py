@@ -15,7 +15,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from conftest import COSIM_BUILD, cosim_marks
+from conftest import COSIM_BUILD, cosim_marks, run_json_script
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = COSIM_BUILD
@@ -98,13 +98,9 @@ SCRIPT = textwrap.dedent("""
 def _run(tmp_path: Path, first: str, sig: str) -> dict:
     sys.path.insert(0, str(ROOT / "tools"))
     from grindtools import cosim
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
-           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     argv = cosim.netns_command([sys.executable, "-c", SCRIPT, str(tmp_path), str(BUILD),
                                 str(BUILD / "lcmtypes" / "python"), first, sig])
-    r = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=120, cwd=ROOT)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return run_json_script(argv, 120)
 
 
 NCOLS = 16   # GRIND_REC_NCOLS

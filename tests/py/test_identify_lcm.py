@@ -21,7 +21,7 @@ import pytest
 
 from grindtools import cli
 
-from conftest import COSIM_BUILD, cosim_marks
+from conftest import COSIM_BUILD, cosim_env, cosim_marks
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -55,11 +55,9 @@ KEEP = ("cosim.lcmlog", "run.conf")
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("lcmruns")
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
-           "GRIND_LIB": str(BUILD / "libgrind" / "libgrind.so"), "GRIND_BUILD": str(BUILD)}
     arg = json.dumps({"cases": CASES, "root": str(root / "work"), "build": str(BUILD)})
     r = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
-                       env=env, timeout=200, cwd=ROOT)
+                       env=cosim_env(), timeout=200, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
     out = root / "runs"
     for name in CASES:            # what ./grind cosim --out keeps of the LCM side

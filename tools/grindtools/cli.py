@@ -54,13 +54,7 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
             "Configuration: params/default.toml, then each --config FILE, then flags.\n"
             "Nothing is written before the whole configuration is valid."),
     )
-    p.add_argument("--config", action="append", default=[], metavar="FILE",
-                   help="TOML file overriding the defaults (repeatable; later ones win)")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override any key, e.g. --set force.mu=1.9")
-    for flag, key in FLAGS.items():
-        p.add_argument(flag, dest=key, metavar="VALUE", help=f"sets {key}")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    add_config_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     c = p.add_argument_group(
         "synthetic identification campaign",
@@ -74,6 +68,18 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
                    help="static stiffness of the simulated machine (default inf: rigid)")
     c.add_argument("--campaign-seed", type=int, default=1, help="random seed (default 1)")
     p.set_defaults(func=cmd_sim)
+
+
+def add_config_arguments(p: argparse.ArgumentParser) -> None:
+    """The configuration layers' options (read back by overrides_from) and --out, shared
+    by ./grind sim and ./grind cosim."""
+    p.add_argument("--config", action="append", default=[], metavar="FILE",
+                   help="TOML file overriding the defaults (repeatable; later ones win)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override any key, e.g. --set force.mu=1.9")
+    for flag, key in FLAGS.items():
+        p.add_argument(flag, dest=key, metavar="VALUE", help=f"sets {key}")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
 
 
 def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:

@@ -451,7 +451,7 @@ def result_of(cfg: cfgmod.Config, facts: dict):
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from .cli import FLAGS
+    from .cli import add_config_arguments
     p = sub.add_parser(
         "cosim", help="co-simulate over LCM: grind-processd + grind-dynamicsd (lockstep or "
                       "soft real time)",
@@ -465,17 +465,11 @@ def register(sub: argparse._SubParsersAction) -> None:
             "fixed period instead (--period-us, 1 kHz default; the latest peer message held\n"
             "for at most --hold-periods periods, then a safe stop).  Writes to DIR:\n"
             "  cosim.lcmlog       the LCM log (lcm-logplayer, Python lcm.EventLog)\n"
-            "  forces.csv, summary.json, surface.gsf, *.png   as ./grind sim\n"
+            "  forces.csv, summary.json, surface.gsf, waviness.csv, *.png   as ./grind sim\n"
             "  status.json        the daemons' final status (counters, exit status)\n"
             "  run.conf           the run configuration the daemons read\n"
             "Configuration: params/default.toml, then each --config FILE, then flags."))
-    p.add_argument("--config", action="append", default=[], metavar="FILE",
-                   help="TOML file overriding the defaults (repeatable; later ones win)")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override any key, e.g. --set force.mu=1.9")
-    for flag, key in FLAGS.items():
-        p.add_argument(flag, dest=key, metavar="VALUE", help=f"sets {key}")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    add_config_arguments(p)
     p.add_argument("--timeout-s", type=float, default=3600,
                    help="stop the daemons after this many seconds (default 3600)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
