@@ -27,18 +27,19 @@
 /* Runs the first `steps` steps of the pass (from its start) and returns wall seconds. */
 static double run(const grind_model* m, grind_state* s, grind_dyn* d, int unbalance,
                   const grind_pass* pass, int64_t k0, int64_t steps, int* failed) {
-  grind_loop L;
+  grind_loop_model lm;
+  grind_loop_data ld;
   char err[256];
   grind_state_reset(m, s);
-  if (d) grind_dyn_reset(d);
-  grind_loop_init(&L, m, s, d, err, sizeof err);
-  grind_unbalance ub = {80e-6, 14.0, 0.0};
-  grind_effect e = grind_effect_unbalance(&ub);
-  if (unbalance) grind_loop_add_effect(&L, &e);
+  if (grind_loop_model_init(&lm, m, d, err, sizeof err) < 0) *failed = 1;
+  const grind_effect_desc* ub = grind_effect_find("unbalance");
+  const double ub_si[3] = {80e-6, 14.0, 0.0};
+  if (unbalance && grind_loop_add_effect(&lm, ub, ub_si, err, sizeof err) < 0) *failed = 1;
+  grind_loop_reset(&lm, &ld); /* also resets the structure */
   /* bring the process to the steady cut first (untimed) when starting mid-pass */
-  if (k0 > 0 && grind_loop_run_pass(&L, pass, 0, k0, 0, NULL) < 0) *failed = 1;
+  if (k0 > 0 && grind_loop_run_pass(&lm, &ld, s, pass, 0, k0, 0, NULL) < 0) *failed = 1;
   double t0 = now_s();
-  if (grind_loop_run_pass(&L, pass, k0, k0 + steps, 0, NULL) < 0) *failed = 1;
+  if (grind_loop_run_pass(&lm, &ld, s, pass, k0, k0 + steps, 0, NULL) < 0) *failed = 1;
   return now_s() - t0;
 }
 

@@ -254,8 +254,8 @@ static int conf_matrix(const gd_conf* c, const char* key, int n, double** out, c
   return 0;
 }
 
-int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, grind_loop* L,
-                    grind_state* s, char* err, size_t errsz) {
+int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach,
+                    grind_loop_model* lm, char* err, size_t errsz) {
   memset(mach, 0, sizeof *mach);
   mach->diverge_limit_m = 1e-3;
   const char* kind = gd_conf_get(c, "machine.kind");
@@ -374,36 +374,21 @@ int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, gr
       return -1;
     }
   }
-  if (grind_loop_init(L, m, s, mach->dyn, e2, sizeof e2) < 0) {
-    errf(err, errsz, "%s", e2);
+  if (grind_loop_model_init(lm, m, mach->dyn, e2, sizeof e2) < 0) {
+    errf(err, errsz, "%s: %s", c->path, e2);
     return -1;
   }
-  L->diverge_limit_m = mach->diverge_limit_m;
+  lm->diverge_limit_m = mach->diverge_limit_m;
   int ne = gd_conf_count(c, "effect");
-  for (int i = 0; i < ne && i < GRIND_LOOP_MAX_EFFECTS; i++) {
+  for (int i = 0; i < ne; i++) {
     const gd_kv* kv = gd_conf_nth(c, "effect", i);
-    char name[32];
-    int off = 0;
-    if (sscanf(kv->value, "%31s %n", name, &off) != 1) off = 0;
-    double v[4];
-    grind_effect e;
-    if (!strcmp(name, "servo") && gd_parse_doubles(kv->value + off, v, 4) == 0 && v[0] > 0 &&
-        v[1] > 0 && v[2] >= 0 && v[2] <= 1 && v[3] > 0) {
-      mach->servo[i] = (grind_servo){v[0], v[1], v[2], v[3], {0, {0, 0}, {0, 0}, {0, 0}}};
-      e = grind_effect_servo(&mach->servo[i]);
-    } else if (!strcmp(name, "unbalance") && gd_parse_doubles(kv->value + off, v, 3) == 0) {
-      mach->unbalance[i] = (grind_unbalance){v[0], v[1], v[2]};
-      e = grind_effect_unbalance(&mach->unbalance[i]);
-    } else if (!strcmp(name, "runout") && gd_parse_doubles(kv->value + off, v, 2) == 0) {
-      mach->runout[i] = (grind_runout){v[0], v[1]};
-      e = grind_effect_runout(&mach->runout[i]);
-    } else {
-      errf(err, errsz, "%s:%d: effect = '%.60s': expected 'servo kv_per_s bandwidth_hz "
-           "feedforward(0..1) max_velocity_m_per_s' (all > 0), 'unbalance e_m mass_kg "
-           "phase_rad' or 'runout amplitude_m phase_rad'", c->path, kv->line, kv->value);
+    const grind_effect_desc* d;
+    double si[GRIND_EFFECT_MAX_PARAMS];
+    if (grind_effect_parse(kv->value, &d, si, e2, sizeof e2) < 0 ||
+        grind_loop_add_effect(lm, d, si, e2, sizeof e2) < 0) {
+      errf(err, errsz, "%s:%d: %s", c->path, kv->line, e2);
       return -1;
     }
-    grind_loop_add_effect(L, &e);
   }
   return 0;
 }

@@ -26,6 +26,9 @@
 #define GD_DECODE(type, rb, msg) \
   (type##_decode((rb)->data, 0, (int)(rb)->data_size, (msg)) == (int)(rb)->data_size)
 
+/* process_force_t's out[] and raw[] are grind_output arrays (grind_output_to_array). */
+_Static_assert(GRIND_OUT_N == 9, "process_force_t.lcm's arrays hold GRIND_OUT_N doubles");
+
 #define GD_CH_AXIS "GRIND_AXIS_STATE"
 #define GD_CH_FORCE "GRIND_PROCESS_FORCE"
 #define GD_CH_STATUS "GRIND_STATUS"
@@ -71,17 +74,15 @@ int gd_conf_model(const gd_conf* c, grind_model* m, char* err, size_t errsz);
 int gd_conf_passes(const gd_conf* c, grind_pass** passes, int* npasses, char* err,
                    size_t errsz);
 
-/* The structure (machine.* keys, NULL *dyn when rigid), the effects (effect = ...) and the
- * loop's divergence limit, set up as sim.py does (same order, same values). */
+/* The structure (machine.* keys, NULL *dyn when rigid), the loop's divergence limit and
+ * the effects ("effect = NAME KEY=VALUE ..." lines, grind_effect_parse, registered in file
+ * order: the front end writes them in the registry's order, as sim does). */
 typedef struct gd_machine {
   grind_dyn* dyn;
-  grind_unbalance unbalance[GRIND_LOOP_MAX_EFFECTS];
-  grind_runout runout[GRIND_LOOP_MAX_EFFECTS];
-  grind_servo servo[GRIND_LOOP_MAX_EFFECTS];
   double diverge_limit_m;
 } gd_machine;
-int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, grind_loop* L,
-                    grind_state* s, char* err, size_t errsz);
+int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach,
+                    grind_loop_model* lm, char* err, size_t errsz);
 
 /* ---- signals, clocks, systemd ------------------------------------------------------ */
 

@@ -56,7 +56,8 @@ typedef struct dynd {
   lcm_t* lcm;
   int sigfd;
   grind_model model;
-  grind_loop loop;
+  grind_loop_model lm;          /* the loop's constant part: structure and effects */
+  grind_loop_data ld;           /* its changing part; no process state: that is processd's */
   gd_machine mach;
   uint64_t config_hash;
 
@@ -96,11 +97,14 @@ typedef struct stroke_snap {
 } stroke_snap;
 
 static int force_valid(const grindmsg_process_force_t* f) {
-  if (!gd_all_finite(f->out, 9) || !gd_all_finite(f->raw, 9) || !isfinite(f->removed_m3))
+  if (!gd_all_finite(f->out, GRIND_OUT_N) || !gd_all_finite(f->raw, GRIND_OUT_N) ||
+      !isfinite(f->removed_m3))
     return -1;
-  for (int i = 0; i < 9; i++)
+  for (int i = 0; i < GRIND_OUT_N; i++)
     if (fabs(f->out[i]) > MAX_ABS_FORCE_N || fabs(f->raw[i]) > MAX_ABS_FORCE_N) return -1;
-  if (f->out[8] < 0 || f->raw[8] < 0 || f->raw[0] < 0 || f->pass_index < 0) return -1;
+  if (f->out[GRIND_OUT_CELLS] < 0 || f->raw[GRIND_OUT_CELLS] < 0 || f->raw[GRIND_OUT_FN] < 0 ||
+      f->pass_index < 0)
+    return -1;
   return 0;
 }
 
@@ -223,7 +227,7 @@ static void safe_stop(dynd* d, const grind_pass* pass, int pass_index) {
   a.pass_index = pass_index;
   a.flags = GRINDMSG_AXIS_STATE_T_FLAG_HOLD | GRINDMSG_AXIS_STATE_T_FLAG_RETRACT;
   a.x_m = pass->x_m;
-  a.y_m = d->loop.out.pose.y_m;
+  a.y_m = d->ld.out.pose.y_m;
   a.z_m = 0.005; /* 5 mm above the original top face */
   a.omega_rad_per_s = pass->omega_rad_per_s;
   a.datum_z_m = pass->z_m;
@@ -236,8 +240,9 @@ static void safe_stop(dynd* d, const grind_pass* pass, int pass_index) {
  * one (cmd, for records), the implicit compliance c and the wheel angle at the step's
  * start.  utime is left for the caller to stamp just before publishing. */
 static grindmsg_axis_state_t axis_message(const dynd* d, int pass_index, const grind_pass* pass,
-                                          const grind_pose* cmd, const grind_pose* p, double c,
+                                          const grind_pose* cmd, const grind_seen* seen,
                                           double angle) {
+  const grind_pose* p = &seen->pose;
   grindmsg_axis_state_t a;
   memset(&a, 0, sizeof a);
   a.step = d->step;
@@ -247,33 +252,20 @@ static grindmsg_axis_state_t axis_message(const dynd* d, int pass_index, const g
   a.y_m = p->y_m;
   a.z_m = p->z_m;
   a.omega_rad_per_s = p->omega_rad_per_s;
-  a.extra_compliance_m_per_N = c;
+  a.extra_compliance_m_per_N = seen->compliance_m_per_N;
   a.wheel_angle_rad = angle;
   a.cmd_y_m = cmd->y_m;
   a.cmd_z_m = cmd->z_m;
   return a;
 }
 
-static void write_row(FILE* rec, const dynd* d, double t, const grind_pose* cmd,
-                      const grindmsg_process_force_t* f) {
+/* One record row, as grind_loop_run_pass writes it offline. */
+static void write_row(FILE* rec, const dynd* d, double t, const grindmsg_process_force_t* f) {
   double row[GRIND_REC_NCOLS];
-  const double* out = f->out;
-  row[GRIND_REC_T] = t;
-  row[GRIND_REC_Y] = cmd->y_m;
-  row[GRIND_REC_Z] = cmd->z_m;
-  row[GRIND_REC_FN] = out[0];
-  row[GRIND_REC_FT] = out[1];
-  row[GRIND_REC_FX] = out[2];
-  row[GRIND_REC_FY] = out[3];
-  row[GRIND_REC_FZ] = out[4];
-  row[GRIND_REC_TORQUE] = out[5];
-  row[GRIND_REC_MRR] = out[6];
-  row[GRIND_REC_CELLS] = out[8];
-  row[GRIND_REC_DEFLECTION] = out[7];
-  row[GRIND_REC_FN_RAW] = f->raw[0];
-  row[GRIND_REC_FT_RAW] = f->raw[1];
-  row[GRIND_REC_DISP_Y] = d->loop.out.disp_y_m;
-  row[GRIND_REC_DISP_Z] = d->loop.out.disp_z_m;
+  grind_output out, raw;
+  grind_output_from_array(f->out, &out);
+  grind_output_from_array(f->raw, &raw);
+  grind_loop_record_row(&d->ld, t, &out, &raw, row);
   fwrite(row, sizeof row, 1, rec);
 }
 
@@ -288,7 +280,7 @@ static int snapshots_make(snapshots* S, const dynd* d, int npasses) {
   S->n = npasses;
   S->s = calloc((size_t)npasses + 1, sizeof *S->s);
   if (!S->s) return -1;
-  size_t nb = grind_loop_save_bytes(&d->loop);
+  size_t nb = grind_loop_save_bytes(&d->lm);
   for (int i = 0; i < npasses; i++)
     if (!(S->s[i].loop = malloc(nb))) return -1;
   return 0;
@@ -304,7 +296,7 @@ static void snapshots_free(snapshots* S) {
 static void snapshot_take(const dynd* d, snapshots* S, int ip, double t0) {
   stroke_snap* sn = &S->s[ip];
   sn->valid = 1;
-  grind_loop_save(&d->loop, sn->loop);
+  grind_loop_save(&d->lm, &d->ld, sn->loop);
   sn->t0 = t0;
 }
 
@@ -324,7 +316,7 @@ static int rollback(dynd* d, snapshots* S, FILE* rec, int* ip, int64_t* k, doubl
   }
   stroke_snap* sn = &S->s[target];
   const int64_t step = d->pass_start[target];
-  if (grind_loop_restore(&d->loop, sn->loop) < 0) {
+  if (grind_loop_restore(&d->lm, &d->ld, sn->loop) < 0) {
     snprintf(d->message, sizeof d->message, "rollback to stroke %d failed", target);
     return -2;
   }
@@ -444,23 +436,23 @@ static int rt_run(dynd* d, const grind_pass* passes, int npasses, FILE* rec, gd_
     }
     const grind_pass* pass = &passes[ip];
     int64_t n = grind_pass_steps(m, pass);
-    grind_output raw = {latest.raw[0], latest.raw[1], latest.raw[2], latest.raw[3],
-                        latest.raw[4], latest.raw[5], latest.raw[6], latest.raw[7],
-                        latest.raw[8]};
+    grind_output raw;
+    grind_output_from_array(latest.raw, &raw);
     int lrc = 0;
     if (k == 0) snapshot_take(d, S, ip, t0);
     for (int64_t j = 0; j < nsub && k < n && lrc >= 0; j++, k++) {
-      grind_pose cmd, p;
-      double c, angle = d->loop.wheel_angle_rad;
+      grind_pose cmd;
+      grind_seen seen;
+      double angle = d->ld.wheel_angle_rad;
       grind_pass_pose(m, pass, k, &cmd);
-      grind_loop_begin(&d->loop, &cmd, &p, &c);
+      grind_loop_begin(&d->lm, &d->ld, &cmd, &seen);
       if (j == 0) {
-        grindmsg_axis_state_t a = axis_message(d, ip, pass, &cmd, &p, c, angle);
+        grindmsg_axis_state_t a = axis_message(d, ip, pass, &cmd, &seen, angle);
         a.utime = gd_utime();
         grindmsg_axis_state_t_publish(d->lcm, GD_CH_AXIS, &a);
       }
-      lrc = grind_loop_end(&d->loop, &raw);
-      if (rec) write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &cmd, &latest);
+      lrc = grind_loop_end(&d->lm, &d->ld, &raw);
+      if (rec) write_row(rec, d, t0 + (double)k * m->cfg.dt_s, &latest);
       d->step++;
     }
     if (lrc < 0) {
@@ -558,8 +550,6 @@ int main(int argc, char** argv) {
     return 2;
   }
   static dynd d;
-  static grind_state no_process; /* the loop borrows a process state it never touches
-                                  * in begin/end; the process lives in grind-processd */
   char err[600];
   gd_conf conf;
   grind_pass* passes = NULL;
@@ -567,12 +557,13 @@ int main(int argc, char** argv) {
   if (gd_conf_read(&conf, conf_path, err, sizeof err) < 0 ||
       gd_conf_model(&conf, &d.model, err, sizeof err) < 0 ||
       gd_conf_passes(&conf, &passes, &npasses, err, sizeof err) < 0 ||
-      gd_conf_machine(&conf, &d.model, &d.mach, &d.loop, &no_process, err, sizeof err) < 0) {
+      gd_conf_machine(&conf, &d.model, &d.mach, &d.lm, err, sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
   d.config_hash = conf.hash;
   gd_conf_free(&conf);
+  grind_loop_reset(&d.lm, &d.ld);
   int64_t* pass_start = calloc((size_t)npasses + 1, sizeof *pass_start);
   if (!pass_start) {
     fprintf(stderr, NAME ": error: out of memory\n");
@@ -652,12 +643,12 @@ int main(int argc, char** argv) {
     const grind_pass* pass = &passes[ip];
     int64_t n = grind_pass_steps(m, pass);
     if (k == 0) snapshot_take(&d, &S, ip, t0);
-    grind_pose cmd, p;
-    double c;
+    grind_pose cmd;
+    grind_seen seen;
     grind_pass_pose(m, pass, k, &cmd);
-    double angle = d.loop.wheel_angle_rad;
-    grind_loop_begin(&d.loop, &cmd, &p, &c);
-    grindmsg_axis_state_t a = axis_message(&d, ip, pass, &cmd, &p, c, angle);
+    double angle = d.ld.wheel_angle_rad;
+    grind_loop_begin(&d.lm, &d.ld, &cmd, &seen);
+    grindmsg_axis_state_t a = axis_message(&d, ip, pass, &cmd, &seen, angle);
     d.have_force = 0;
     double sent = gd_mono_s(), first = sent;
     a.utime = gd_utime();
@@ -694,11 +685,10 @@ int main(int argc, char** argv) {
       rc = 4;
       break;
     }
-    grind_output raw = {d.force.raw[0], d.force.raw[1], d.force.raw[2], d.force.raw[3],
-                        d.force.raw[4], d.force.raw[5], d.force.raw[6], d.force.raw[7],
-                        d.force.raw[8]};
-    int lrc = grind_loop_end(&d.loop, &raw);
-    if (rec) write_row(rec, &d, t0 + (double)k * m->cfg.dt_s, &cmd, &d.force); /* as grind_loop_run_pass */
+    grind_output raw;
+    grind_output_from_array(d.force.raw, &raw);
+    int lrc = grind_loop_end(&d.lm, &d.ld, &raw);
+    if (rec) write_row(rec, &d, t0 + (double)k * m->cfg.dt_s, &d.force);
     d.step++;
     if (lrc < 0) {
       snprintf(d.message, sizeof d.message, "the structure diverged at step %lld "

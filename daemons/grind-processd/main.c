@@ -265,18 +265,6 @@ static void publish_force(procd* d) {
   grindmsg_process_force_t_publish(d->lcm, GD_CH_FORCE, &d->last);
 }
 
-static void output_array(const grind_output* o, double* v) {
-  v[0] = o->fn_N;
-  v[1] = o->ft_N;
-  v[2] = o->fx_N;
-  v[3] = o->fy_N;
-  v[4] = o->fz_N;
-  v[5] = o->torque_Nm;
-  v[6] = o->mrr_m3_per_s;
-  v[7] = o->contact_deflection_m;
-  v[8] = o->engaged_cells;
-}
-
 /* Checks a decoded axis state's values; 0 if usable. */
 static int axis_valid(const grindmsg_axis_state_t* a) {
   double v[] = {a->datum_z_m, a->x_m, a->y_m, a->z_m, a->omega_rad_per_s,
@@ -374,8 +362,8 @@ static void on_axis(const lcm_recv_buf_t* rb, const char* ch, void* user) {
   } else {
     grind_pose p = {a.x_m, a.y_m, a.z_m, a.omega_rad_per_s};
     f->status = grind_step_compliant(&d->model, d->state, &p, a.extra_compliance_m_per_N);
-    output_array(&d->state->out, f->out);
-    output_array(&d->state->raw, f->raw);
+    grind_output_to_array(&d->state->out, f->out);
+    grind_output_to_array(&d->state->raw, f->raw);
     if (f->status < 0) {
       snprintf(d->message, sizeof d->message, "step %lld: %s", (long long)a.step,
                grind_strerror(f->status));
@@ -568,8 +556,8 @@ static int rt_loop(procd* d, int sigfd, double status_hz, gd_rt* rt) {
       f->step = d->seq++;
       f->pass_index = ip;
       f->status = rc < 0 ? rc : 0;
-      output_array(&d->state->out, f->out);
-      output_array(&d->state->raw, f->raw);
+      grind_output_to_array(&d->state->out, f->out);
+      grind_output_to_array(&d->state->raw, f->raw);
       f->removed_m3 = d->state->removed_m3;
       d->next_step = d->next_cut;
       publish_force(d);

@@ -16,7 +16,7 @@
  *
  * Frames.  Process frame: fn = sum of the local normal forces (along each element's
  * radius), ft = sum of the local tangential ones (along the cutting velocity), ft = fn/mu
- * (shared/DESIGN.md §3: eqs. 15-16 identify mu = Fn/Ft).  Machine frame: each element's
+ * (eqs. 15-16 identify mu = Fn/Ft; docs/model.md).  Machine frame: each element's
  * pair rotated by its contact angle beta onto Y and Z (eq. 7), as the force that the
  * workpiece exerts on the wheel; beta > 0 ahead of the lowest point towards +Y.
  */

@@ -224,3 +224,27 @@ void grind_state_copy(const grind_model* m, grind_state* d, const grind_state* s
   d->removed_m3 = s->removed_m3;
   memcpy(d->warnings, s->warnings, sizeof s->warnings);
 }
+
+void grind_output_to_array(const grind_output* o, double v[GRIND_OUT_N]) {
+  v[GRIND_OUT_FN] = o->fn_N;
+  v[GRIND_OUT_FT] = o->ft_N;
+  v[GRIND_OUT_FX] = o->fx_N;
+  v[GRIND_OUT_FY] = o->fy_N;
+  v[GRIND_OUT_FZ] = o->fz_N;
+  v[GRIND_OUT_TORQUE] = o->torque_Nm;
+  v[GRIND_OUT_MRR] = o->mrr_m3_per_s;
+  v[GRIND_OUT_DEFLECTION] = o->contact_deflection_m;
+  v[GRIND_OUT_CELLS] = o->engaged_cells;
+}
+
+void grind_output_from_array(const double v[GRIND_OUT_N], grind_output* o) {
+  o->fn_N = v[GRIND_OUT_FN];
+  o->ft_N = v[GRIND_OUT_FT];
+  o->fx_N = v[GRIND_OUT_FX];
+  o->fy_N = v[GRIND_OUT_FY];
+  o->fz_N = v[GRIND_OUT_FZ];
+  o->torque_Nm = v[GRIND_OUT_TORQUE];
+  o->mrr_m3_per_s = v[GRIND_OUT_MRR];
+  o->contact_deflection_m = v[GRIND_OUT_DEFLECTION];
+  o->engaged_cells = v[GRIND_OUT_CELLS];
+}

@@ -44,8 +44,10 @@ int64_t grind_pass_run(const grind_model* m, grind_state* s, const grind_pass* p
                        int64_t k0, int64_t k1, double t0_s, double* rec) {
   if (k1 < k0) return GRIND_ERANGE;
   /* A rigid machine is the closed loop without a structure or effects: one code path. */
-  grind_loop L;
-  int rc = grind_loop_init(&L, m, s, NULL, NULL, 0);
+  grind_loop_model lm;
+  int rc = grind_loop_model_init(&lm, m, NULL, NULL, 0);
   if (rc < 0) return rc;
-  return grind_loop_run_pass(&L, pass, k0, k1, t0_s, rec);
+  grind_loop_data ld;
+  grind_loop_reset(&lm, &ld);
+  return grind_loop_run_pass(&lm, &ld, s, pass, k0, k1, t0_s, rec);
 }

@@ -44,3 +44,11 @@ target_link_libraries(test_servo PRIVATE grind::grind)
 target_compile_options(test_servo PRIVATE -Werror)
 target_compile_definitions(test_servo PRIVATE _DEFAULT_SOURCE)
 add_test(NAME loop_servo COMMAND test_servo)
+
+# The effect registry and interface: listing, ranges, a full table, the step's load,
+# thermal growth against its closed form.
+add_executable(test_effects ${CMAKE_CURRENT_LIST_DIR}/test_effects.c)
+target_link_libraries(test_effects PRIVATE grind::grind)
+target_compile_options(test_effects PRIVATE -Werror)
+target_compile_definitions(test_effects PRIVATE _DEFAULT_SOURCE)
+add_test(NAME loop_effects COMMAND test_effects)

@@ -1,9 +1,9 @@
 /*
  * test_loop_snapshot.c -- grind_loop_save / grind_loop_restore with a stateful effect.
  *
- * A closed loop (one 120 Hz wheel mode, 30 N/um in Z, ZOH) with the built-in unbalance and
- * a toy stateful effect -- a thermal growth that follows a first-order lag and moves the
- * wheel down -- grinds a pass; at half-way the loop is saved (and the process state
+ * A closed loop (one 120 Hz wheel mode, 30 N/um in Z, ZOH) with the registry's unbalance
+ * and thermal growth (a stateful, load-dependent effect: it follows the step's power and
+ * moves the wheel down) grinds a pass; at half-way the loop is saved (and the process state
  * copied).  Restored and stepped on, every output and every structural displacement must
  * equal the uninterrupted run's, bit for bit (the reference is that run itself).  The
  * effect's state matters: restoring the loop but not the effect's state differs, so the
@@ -17,29 +17,15 @@
 #include "grind/dynamics.h"
 #include "grind/loop.h"
 
-typedef struct growth {
-  double tau_s, dt_s, target_m;  /* parameters */
-  double x_m;                    /* state: the growth so far */
-} growth;
-
-static void growth_pose(void* self, const grind_loop_ctx* c, grind_pose* p) {
-  growth* g = self;
-  g->x_m += (g->target_m - g->x_m) * g->dt_s / g->tau_s;
-  p->z_m -= g->x_m;
-}
-static void growth_save(const void* self, void* buf) { memcpy(buf, &((const growth*)self)->x_m, sizeof(double)); }
-static void growth_restore(void* self, const void* buf) { memcpy(&((growth*)self)->x_m, buf, sizeof(double)); }
-
 typedef struct row { double fn, ft, fz, dy, dz; } row;
 
-static void run(grind_loop* L, const grind_model* m, const grind_pass* p, int64_t k0, int64_t k1,
-                row* out) {
+static void run(const grind_loop_model* lm, grind_loop_data* ld, grind_state* s,
+                const grind_pass* p, int64_t k0, int64_t k1, row* out) {
   for (int64_t k = k0; k < k1; k++) {
     grind_pose cmd;
-    grind_pass_pose(m, p, k, &cmd);
-    grind_loop_step(L, &cmd);
-    row r = {L->state->out.fn_N, L->state->out.ft_N, L->state->out.fz_N, L->out.disp_y_m,
-             L->out.disp_z_m};
+    grind_pass_pose(lm->model, p, k, &cmd);
+    grind_loop_step(lm, ld, s, &cmd);
+    row r = {s->out.fn_N, s->out.ft_N, s->out.fz_N, ld->out.disp_y_m, ld->out.disp_z_m};
     out[k - k0] = r;
   }
 }
@@ -65,52 +51,54 @@ int main(void) {
     fprintf(stderr, "%s\n", err);
     return 1;
   }
-  grind_loop L;
-  CHECK_EQ_INT(grind_loop_init(&L, &m, s, dyn, err, sizeof err), GRIND_OK);
-  grind_unbalance ub = {80e-6, 14.0, 0.3};
-  grind_effect e1 = grind_effect_unbalance(&ub);
-  growth g = {0.05, c.dt_s, 2e-6, 0};
-  grind_effect e2 = {.name = "growth", .self = &g, .pose = growth_pose,
-                     .state_bytes = sizeof(double), .save = growth_save,
-                     .restore = growth_restore};
-  grind_effect bad = e2;
-  bad.restore = NULL;
-  CHECK_EQ_INT(grind_loop_add_effect(&L, &bad), GRIND_EINVAL);  /* state without a hook */
-  CHECK_EQ_INT(grind_loop_add_effect(&L, &e1), GRIND_OK);
-  CHECK_EQ_INT(grind_loop_add_effect(&L, &e2), GRIND_OK);
-  size_t nb = grind_loop_save_bytes(&L);
-  CHECK(nb > 2 * 8 + 8);   /* at least the mode's 2 states and the effect's 8 bytes */
+  grind_loop_model lm;
+  grind_loop_data ld;
+  CHECK_EQ_INT(grind_loop_model_init(&lm, &m, dyn, err, sizeof err), GRIND_OK);
+  const grind_effect_desc* ub = grind_effect_find("unbalance");
+  const grind_effect_desc* th = grind_effect_find("thermal");
+  CHECK(ub != NULL && th != NULL);
+  double ub_si[3], th_si[2];
+  double ub_keys[3] = {80, 14.0, 17.0}, th_keys[2] = {1.0, 0.05}; /* about 2 um at 2.2 kW */
+  CHECK_EQ_INT(grind_effect_params_si(ub, ub_keys, ub_si, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_effect_params_si(th, th_keys, th_si, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_add_effect(&lm, ub, ub_si, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_add_effect(&lm, th, th_si, err, sizeof err), GRIND_OK);
+  grind_loop_reset(&lm, &ld);
+  const int th_state = lm.effects[1].state_offset;
+  size_t nb = grind_loop_save_bytes(&lm);
+  CHECK(nb == sizeof ld + 2 * 8);   /* the data and the mode's 2 states */
 
   grind_pass p = fixture_pass(&kc);
   int64_t n = grind_pass_steps(&m, &p), half = n / 2;
   row* ref = calloc((size_t)n, sizeof *ref);
   row* again = calloc((size_t)n, sizeof *again);
-  unsigned char* snap = malloc(grind_loop_save_bytes(&L));
-  run(&L, &m, &p, 0, half, ref);
-  grind_loop_save(&L, snap);
+  unsigned char* snap = malloc(nb);
+  run(&lm, &ld, s, &p, 0, half, ref);
+  grind_loop_save(&lm, &ld, snap);
   grind_state_copy(&m, s_half, s);
-  double g_half = g.x_m;
-  run(&L, &m, &p, half, n, ref + half);
+  double g_half = ld.effect_state[th_state];
+  CHECK(g_half > 1e-7);              /* the growth is under way (tenths of um) */
+  run(&lm, &ld, s, &p, half, n, ref + half);
 
   /* 1. restored: the second half again, bit for bit */
-  CHECK_EQ_INT(grind_loop_restore(&L, snap), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_restore(&lm, &ld, snap), GRIND_OK);
   grind_state_copy(&m, s, s_half);
-  CHECK(g.x_m == g_half);
-  run(&L, &m, &p, half, n, again + half);
+  CHECK(ld.effect_state[th_state] == g_half);
+  run(&lm, &ld, s, &p, half, n, again + half);
   CHECK(memcmp(again + half, ref + half, sizeof(row) * (size_t)(n - half)) == 0);
   CHECK(ref[n - 1].dz != 0 && ref[half].fn > 0);   /* the structure and the cut were live */
 
   /* 2. the effect's state is part of it: perturb it after the restore, and it differs */
-  CHECK_EQ_INT(grind_loop_restore(&L, snap), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_restore(&lm, &ld, snap), GRIND_OK);
   grind_state_copy(&m, s, s_half);
-  g.x_m = 0;
-  run(&L, &m, &p, half, n, again + half);
+  ld.effect_state[th_state] = 0;
+  run(&lm, &ld, s, &p, half, n, again + half);
   CHECK(memcmp(again + half, ref + half, sizeof(row) * (size_t)(n - half)) != 0);
 
-  /* 3. a non-finite structure state is refused (layout: loop, structure states, effects) */
+  /* 3. a non-finite structure state is refused (layout: data, structure states) */
   double nan = NAN;
-  memcpy(snap + nb - 8 - 2 * 8, &nan, sizeof nan);
-  CHECK_EQ_INT(grind_loop_restore(&L, snap), GRIND_EINVAL);
+  memcpy(snap + nb - 2 * 8, &nan, sizeof nan);
+  CHECK_EQ_INT(grind_loop_restore(&lm, &ld, snap), GRIND_EINVAL);
 
   free(ref);
   free(again);

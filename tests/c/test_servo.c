@@ -1,5 +1,5 @@
 /*
- * test_servo.c -- the feed-drive effect (grind_effect_servo) against the closed forms of
+ * test_servo.c -- the feed-drive effect (effects/servo.c) against the closed forms of
  * its continuous model, v_cmd = kv (x_set - x) + ff v_set, dv/dt = w_v (v_cmd - v):
  *   - a setpoint ramp at speed V: the following error settles to V (1 - ff) / kv
  *     (exact, also for the discrete stepping): -V/kv for ff = 0, zero for ff = 1;
@@ -17,25 +17,35 @@
 
 static grind_model m;
 static grind_state* s;
+static grind_loop_model lm;
+static grind_loop_data ld;
 
-static void setup(grind_loop* L, grind_servo* sv, double kv, double fv, double ff) {
+/* The servo from the registry, with its parameters in the config's units (v_max 60 m/min
+ * = 1 m/s): the conversion to SI is part of what is tested. */
+static void setup(double kv, double fv, double ff) {
   char err[256];
-  grind_loop_init(L, &m, s, NULL, err, sizeof err);
-  *sv = (grind_servo){kv, fv, ff, 1.0, {0, {0, 0}, {0, 0}, {0, 0}}};
-  grind_effect e = grind_effect_servo(sv);
-  CHECK_EQ_INT(grind_loop_add_effect(L, &e), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_model_init(&lm, &m, NULL, err, sizeof err), GRIND_OK);
+  const grind_effect_desc* d = grind_effect_find("servo");
+  CHECK(d != NULL && d->nparams == 4);
+  double keys[4] = {kv, fv, ff, 60.0}, si[4];
+  CHECK_EQ_INT(grind_effect_params_si(d, keys, si, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_add_effect(&lm, d, si, err, sizeof err), GRIND_OK);
+  grind_loop_reset(&lm, &ld);
 }
 
 /* One loop step at the commanded (y, z): returns the pose the process sees. */
-static grind_pose step(grind_loop* L, double y, double z) {
-  grind_pose cmd = {0, y, z, 100.0}, p;
-  double c;
-  grind_loop_begin(L, &cmd, &p, &c);
+static grind_pose step(double y, double z) {
+  grind_pose cmd = {0, y, z, 100.0};
+  grind_seen seen;
+  grind_loop_begin(&lm, &ld, &cmd, &seen);
   grind_output zero;
   memset(&zero, 0, sizeof zero);
-  grind_loop_end(L, &zero);
-  return p;
+  grind_loop_end(&lm, &ld, &zero);
+  return seen.pose;
 }
+
+/* The servo's state is the loop's: [started, x_y, x_z, v_y, v_z, set_y, set_z]. */
+static double velocity_y(void) { return ld.effect_state[lm.effects[0].state_offset + 3]; }
 
 int main(void) {
   cut_case kc = {0.01, 5, 1322};
@@ -43,33 +53,31 @@ int main(void) {
   fixture_config(&c, &kc);
   if (fixture_make(&c, &m, &s)) return 1;
   const double dt = c.dt_s, kv = 30.0, fv = 60.0, V = 5.0 / 60.0;
-  grind_loop L;
-  grind_servo sv;
 
   /* 1. ramp, no feed-forward: error -V/kv once settled (25 / kv: the slow pole, about
    * -kv here, has decayed to e^-27) */
-  setup(&L, &sv, kv, fv, 0.0);
+  setup(kv, fv, 0.0);
   int64_t n = (int64_t)(25.0 / kv / dt);
   grind_pose p = {0};
-  for (int64_t k = 0; k <= n; k++) p = step(&L, V * dt * (double)k, 0);
+  for (int64_t k = 0; k <= n; k++) p = step(V * dt * (double)k, 0);
   CHECK_CLOSE(p.y_m - V * dt * (double)n, -V / kv, 1e-9);
   CHECK_NEAR(p.z_m, 0, 1e-15);
 
   /* 2. ramp, full feed-forward: no steady error */
-  setup(&L, &sv, kv, fv, 1.0);
-  for (int64_t k = 0; k <= n; k++) p = step(&L, V * dt * (double)k, 0);
+  setup(kv, fv, 1.0);
+  for (int64_t k = 0; k <= n; k++) p = step(V * dt * (double)k, 0);
   CHECK_NEAR(p.y_m - V * dt * (double)n, 0, 1e-12);
 
   /* 3. a 10 um infeed step from rest against the continuous second-order response
    * (without feed-forward, which would add the step's derivative: an impulse) */
-  setup(&L, &sv, kv, fv, 0.0);
+  setup(kv, fv, 0.0);
   const double h = -10e-6, wv = 2 * M_PI * fv;
   const double disc = sqrt(wv * wv - 4 * wv * kv);
   const double r1 = (-wv + disc) / 2, r2 = (-wv - disc) / 2;
-  step(&L, 0, 0);                                  /* at rest at 0 */
+  step(0, 0);                                  /* at rest at 0 */
   double worst = 0;
   for (int64_t k = 1; k <= (int64_t)(0.3 / dt); k++) {
-    p = step(&L, 0, h);
+    p = step(0, h);
     double t = (double)k * dt;
     double x = h * (1 - (r2 * exp(r1 * t) - r1 * exp(r2 * t)) / (r2 - r1));
     double e = fabs((p.z_m - h) + h - x);           /* the seen z is the axis position */
@@ -80,13 +88,13 @@ int main(void) {
   CHECK_NEAR(p.z_m, h, 1e-3 * fabs(h));             /* settled after 0.3 s (9 / kv) */
 
   /* 4. a 50 mm jump (a stroke elsewhere) is a repositioning: the axis is there, at rest */
-  p = step(&L, 0.050, h);
+  p = step(0.050, h);
   CHECK_NEAR(p.y_m, 0.050, 1e-15);
-  CHECK(sv.st.v_m_per_s[0] == 0);
+  CHECK(velocity_y() == 0);
 
   /* 5. reset clears the state: the first step after it has no error */
-  grind_loop_reset(&L);
-  p = step(&L, 0.123, -0.001);
+  grind_loop_reset(&lm, &ld);
+  p = step(0.123, -0.001);
   CHECK_NEAR(p.y_m, 0.123, 1e-15);
   CHECK_NEAR(p.z_m, -0.001, 1e-15);
 

@@ -87,7 +87,8 @@ def unbalance_runs(tmp_path_factory):
     path = machine_file(tmp_path_factory.mktemp("m"), MODAL_30)
     runs = {}
     for e in (80, 160, 240):
-        runs[e] = run_sim({"machine.file": path, "unbalance.eccentricity_um": e,
+        runs[e] = run_sim({"machine.file": path, "effects.unbalance.enabled": True,
+                           "effects.unbalance.eccentricity_um": e,
                            "programme.infeed_mm": 0.02, "wheel.speed_rpm": 1340,
                            "force.contact_stiffness_N_per_um": "inf",
                            "workpiece.length_mm": 120.0, "workpiece.width_mm": B_MM})
@@ -188,7 +189,8 @@ def test_runout_on_a_rigid_machine_leaves_its_own_amplitude(vw, e_um):
     rpm = 1322.0
     lam = vw * 1000 / 60 / (rpm / 60)
     assert e_um * 1e-3 * (2 * math.pi / lam) ** 2 < 0.1 / 200.0
-    res = run_sim({"runout.amplitude_um": e_um, "force.contact_stiffness_N_per_um": "inf",
+    res = run_sim({"effects.runout.enabled": True, "effects.runout.amplitude_um": e_um,
+                   "force.contact_stiffness_N_per_um": "inf",
                    "programme.table_speed_m_per_min": vw, "wheel.speed_rpm": rpm,
                    "workpiece.length_mm": 80.0, "workpiece.width_mm": B_MM})
     w = outputs.waviness_of(res)

@@ -45,11 +45,15 @@ direction_yz = [-0.2, 0.98]
 """
 
 # Two strokes (two infeed levels, alternating direction: rebase, both directions), a
-# compliant two-mode machine, servo feed drives, unbalance, run-out and an initial
-# waviness: every path.
-OVERRIDES = {"drives.servo": True, "workpiece.length_mm": 16.0, "workpiece.width_mm": 57.0,
-             "programme.passes": 2, "programme.infeed_mm": 0.01,
-             "unbalance.eccentricity_um": 80.0, "runout.amplitude_um": 2.0,
+# compliant two-mode machine, servo feed drives, unbalance, run-out, thermal growth (an
+# effect that follows the step's load, which the dynamics daemon gets from the process
+# daemon's answer) and an initial waviness: every path.
+OVERRIDES = {"effects.servo.enabled": True, "workpiece.length_mm": 16.0,
+             "workpiece.width_mm": 57.0, "programme.passes": 2, "programme.infeed_mm": 0.01,
+             "effects.unbalance.enabled": True, "effects.unbalance.eccentricity_um": 80.0,
+             "effects.runout.enabled": True, "effects.runout.amplitude_um": 2.0,
+             "effects.thermal.enabled": True, "effects.thermal.gain_um_per_kW": 1.0,
+             "effects.thermal.tau_s": 0.05,
              "workpiece.initial_waviness_um": 1.0,
              "workpiece.initial_waviness_wavelength_mm": 4.0}
 
@@ -204,7 +208,7 @@ def test_cosim_command_writes_what_sim_writes(tmp_path):
     # configuration: the same files, forces.csv and waviness.csv byte for byte, the same
     # summary figures (actual infeed included, from the checkpoints), the pictures.
     common = ["--set", "workpiece.length_mm=60", "--set", "workpiece.width_mm=57",
-              "--set", "programme.passes=2", "--set", "unbalance.eccentricity_um=80",
+              "--set", "programme.passes=2", "--unbalance-um", "80",
               "--quiet"]
     for cmd in ("sim", "cosim"):
         r = subprocess.run([sys.executable, "-m", "grindtools", cmd, "--out",

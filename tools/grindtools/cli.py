@@ -30,17 +30,19 @@ FLAGS = {
     "--workpiece-width-mm": "workpiece.width_mm",
     "--record-every": "output.record_every",
     "--machine": "machine.file",
-    "--unbalance-um": "unbalance.eccentricity_um",
+    "--unbalance-um": "effects.unbalance.eccentricity_um",
 }
+# Flags that also switch their effect on.
+ENABLES = {"--unbalance-um": "effects.unbalance.enabled"}
 
 
 def _sim_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "sim", help="run a pass or a programme of passes on a rigid machine",
+        "sim", help="run a pass or a programme of passes (rigid, or a machine file's structure)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
             "Grind a programme of table strokes (along Y), cross-feed steps (along X) between\n"
-            "strokes, infeed per level and spark-out strokes, on a rigid machine, and write:\n"
+            "strokes, infeed per level and spark-out strokes, and write:\n"
             "  DIR/forces.csv     time series, units in the column names\n"
             "  DIR/summary.json   steady-state means (fn_mean_N, ft_mean_N, torque_mean_Nm,\n"
             "                     mrr_mean_mm3_per_s), removed_volume_mm3, per-pass figures\n"
@@ -50,7 +52,8 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
             "                     its Wt and Wa in summary.json; waviness.png\n"
             "  DIR/forces.png     forces: raw and the 40 Hz low-pass view (paper §4.2)\n"
             "With --machine FILE the machine's compliance closes the loop (docs/machine.md);\n"
-            "[unbalance] and [runout] add a wheel unbalance and run-out.\n"
+            "[effects.NAME] sections switch on the library's effects (wheel unbalance,\n"
+            "run-out, feed drives, thermal growth ...: ./grind effects lists them).\n"
             "Configuration: params/default.toml, then each --config FILE, then flags.\n"
             "Nothing is written before the whole configuration is valid."),
     )
@@ -88,6 +91,8 @@ def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
         v = getattr(args, key)
         if v is not None:
             out.append((f"flag {flag}", key, v))
+            if flag in ENABLES:
+                out.append((f"flag {flag}", ENABLES[flag], "true"))
     for item in args.set:
         key, eq, value = item.partition("=")
         if not eq or "." not in key:
@@ -159,10 +164,35 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def effects_toml() -> str:
+    """The [effects.NAME] sections with their defaults, units, ranges and help, as the
+    library's registry has them (grind/effect.h): the part of the defaults that
+    params/default.toml does not write again."""
+    from . import native
+    lines = ["# The effects of this build of libgrind (grind/effect.h), in the order the loop",
+             "# applies them, with their defaults; each is off until enabled = true.", ""]
+    for e in native.effects():
+        lines += [f"# {e.summary}", f"[effects.{e.name}]", "enabled = false"]
+        for q in e.params:
+            lines.append(f"{q.key + ' = ' + repr(q.default):<32} # {q.help}; {q.allowed()}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def cmd_effects(args: argparse.Namespace) -> int:
+    print(effects_toml(), end="")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
     sub = ap.add_subparsers(dest="command", required=True)
     _sim_parser(sub)
+    e = sub.add_parser("effects", help="list the library's effects and their parameters as TOML",
+                       description="Prints every effect this build of libgrind has, as the "
+                       "[effects.NAME] sections of a configuration with their defaults, units "
+                       "and allowed ranges (copy one into a --config file and set enabled = true).")
+    e.set_defaults(func=cmd_effects)
     from . import identify
     identify.register(sub)
     from . import cosim

@@ -83,22 +83,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "machine": {
         "file": PATH,
     },
-    "unbalance": {
-        "eccentricity_um": _num(0, 10000, lo_open=False),
-        "wheel_mass_kg": _num(0, 10000),
-        "phase_deg": _num(-360, 360, lo_open=False),
-    },
-    "runout": {
-        "amplitude_um": _num(0, 10000, lo_open=False),
-        "phase_deg": _num(-360, 360, lo_open=False),
-    },
-    "drives": {
-        "servo": BOOL,
-        "kv_per_s": _num(0, 10000),
-        "velocity_bandwidth_hz": _num(0, 100000),
-        "feedforward": _num(0, 1, lo_open=False),
-        "max_velocity_m_per_min": _num(0, 10000),
-    },
     "surface": {
         "lambda_c_mm": _num(0, 1000),
         "lambda_f_mm": _num(0, 10000),
@@ -142,9 +126,51 @@ SCHEMA["force"]["n"] = Key(float, lambda v: math.isfinite(v) and 0 <= v < 1,
 
 Config = dict[str, dict[str, Any]]
 
+# Sections that became effects (grind/effect.h): a config still using them is told where.
+MOVED = {"unbalance": "effects.unbalance", "runout": "effects.runout", "drives": "effects.servo"}
+
+_SCHEMA: dict[str, dict[str, Key]] | None = None
+
+
+def schema() -> dict[str, dict[str, Key]]:
+    """SCHEMA and, derived from the library's effect registry, one section effects.NAME per
+    effect: enabled (false by default) and its parameters, with the ranges of the C
+    descriptors (grind/effect.h; the library is asked, nothing is written again here)."""
+    global _SCHEMA
+    if _SCHEMA is None:
+        from . import native
+        full = dict(SCHEMA)
+        for e in native.effects():
+            keys = {"enabled": BOOL}
+            for q in e.params:
+                keys[q.key] = Key(float, q.ok, q.allowed())
+            full[f"effects.{e.name}"] = keys
+        _SCHEMA = full
+    return _SCHEMA
+
+
+def effect_defaults() -> Config:
+    """The effects' sections with the registry's defaults, every effect off."""
+    from . import native
+    return {f"effects.{e.name}": {"enabled": False, **{q.key: float(q.default) for q in e.params}}
+            for e in native.effects()}
+
+
+def effect_lines(cfg: Config) -> list[str]:
+    """The enabled effects as the run configuration carries them, "NAME KEY=VALUE ...", in
+    the registry's order, values as hexadecimal floats (exact): the one serialised form
+    that ./grind sim hands to the library and ./grind cosim writes for the daemons."""
+    from . import native
+    out = []
+    for e in native.effects():
+        sec = cfg[f"effects.{e.name}"]
+        if sec["enabled"]:
+            out.append(" ".join([e.name] + [f"{q.key}={float(sec[q.key]).hex()}" for q in e.params]))
+    return out
+
 
 def _coerce(where: str, section: str, key: str, value: Any) -> Any:
-    spec = SCHEMA[section][key]
+    spec = schema()[section][key]
     name = f"{section}.{key}"
     if spec.kind is str:
         if not isinstance(value, str):
@@ -178,19 +204,37 @@ def _coerce(where: str, section: str, key: str, value: Any) -> Any:
     return value
 
 
+def _tables(layer: dict[str, Any], where: str):
+    """(section, table) of a layer, [effects.NAME] tables as section "effects.NAME"."""
+    for section, table in layer.items():
+        if section == "effects" and isinstance(table, dict):
+            known = [s.partition(".")[2] for s in schema() if s.startswith("effects.")]
+            for name, sub in table.items():
+                if f"effects.{name}" not in schema():
+                    raise ConfigError(f"{where}: unknown effect [effects.{name}]; this library "
+                                      "has: " + ", ".join(known))
+                yield f"effects.{name}", sub
+        else:
+            yield section, table
+
+
 def merge(base: Config, layer: dict[str, Any], where: str) -> Config:
     """Returns base updated by layer, every key of layer checked against the schema."""
     out = {s: dict(v) for s, v in base.items()}
-    for section, table in layer.items():
-        if section not in SCHEMA:
+    sch = schema()
+    for section, table in _tables(layer, where):
+        if section in MOVED:
+            raise ConfigError(f"{where}: section [{section}] is now [{MOVED[section]}] (effects "
+                              "are switched on with enabled = true; ./grind effects lists them)")
+        if section not in sch:
             raise ConfigError(f"{where}: unknown section [{section}]; known sections: "
-                              + ", ".join(SCHEMA))
+                              + ", ".join(sch))
         if not isinstance(table, dict):
             raise ConfigError(f"{where}: [{section}] must be a table of keys")
         for key, value in table.items():
-            if key not in SCHEMA[section]:
+            if key not in sch[section]:
                 raise ConfigError(f"{where}: unknown key {section}.{key}; keys of [{section}]: "
-                                  + ", ".join(SCHEMA[section]))
+                                  + ", ".join(sch[section]))
             out.setdefault(section, {})[key] = _coerce(where, section, key, value)
     return out
 
@@ -210,15 +254,18 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 def load(files: list[str] = (), overrides: list[tuple[str, str, Any]] = ()) -> Config:
     """Defaults, then each file, then (where, 'section.key', value) overrides; checked."""
-    cfg = merge({}, read_toml(DEFAULTS), str(DEFAULTS))
+    cfg = merge(effect_defaults(), read_toml(DEFAULTS), str(DEFAULTS))
     missing = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s] if k not in cfg.get(s, {})]
     if missing:
         raise ConfigError(f"{DEFAULTS}: the shipped defaults lack keys: {', '.join(missing)}")
     for f in files:
         cfg = merge(cfg, read_toml(f), str(f))
     for where, dotted, value in overrides:
-        section, _, key = dotted.partition(".")
-        cfg = merge(cfg, {section: {key: value}}, where)
+        section, _, key = dotted.rpartition(".")
+        if section.startswith("effects."):
+            cfg = merge(cfg, {"effects": {section[8:]: {key: value}}}, where)
+        else:
+            cfg = merge(cfg, {section: {key: value}}, where)
     check_consistency(cfg)
     return cfg
 
@@ -260,6 +307,13 @@ def check_consistency(cfg: Config) -> None:
                           f"({w['width_mm']:g} mm wide) must fit on the workpiece "
                           f"({wp['width_mm']:g} mm); allowed is <= "
                           f"{wp['width_mm'] - w['width_mm']:g}")
+    from . import native
+    for e in native.effects():   # the effects' own cross-parameter rules, from the library
+        sec = cfg[f"effects.{e.name}"]
+        if sec["enabled"]:
+            msg = native.effect_check(e.name, [sec[q.key] for q in e.params])
+            if msg:
+                raise ConfigError(msg)
     s = cfg["surface"]
     if s["lambda_c_mm"] >= s["lambda_f_mm"]:
         raise ConfigError(f"surface.lambda_c_mm = {s['lambda_c_mm']:g} must be shorter than "

@@ -144,16 +144,7 @@ def run_config(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
                       "sparse.C = " + " ".join(_h(x) for x in np.asarray(mf.Cm, float).ravel())]
     else:
         lines.append("machine.kind = none")
-    ub, ro, dr = cfg["unbalance"], cfg["runout"], cfg["drives"]  # sim.run's order
-    if dr["servo"]:
-        lines.append(f"effect = servo {_h(dr['kv_per_s'])} {_h(dr['velocity_bandwidth_hz'])} "
-                     f"{_h(dr['feedforward'])} {_h(dr['max_velocity_m_per_min'] / 60.0)}")
-    if ub["eccentricity_um"] > 0:
-        lines.append(f"effect = unbalance {_h(ub['eccentricity_um'] * 1e-6)} "
-                     f"{_h(ub['wheel_mass_kg'])} {_h(math.radians(ub['phase_deg']))}")
-    if ro["amplitude_um"] > 0:
-        lines.append(f"effect = runout {_h(ro['amplitude_um'] * 1e-6)} "
-                     f"{_h(math.radians(ro['phase_deg']))}")
+    lines += [f"effect = {line}" for line in cfgmod.effect_lines(cfg)]  # as sim.run adds them
     heights = None
     amp = cfg["workpiece"]["initial_waviness_um"] * 1e-6
     if amp != 0:                                       # sim._initial_surface, same numpy calls

@@ -8,7 +8,9 @@ here fails loudly instead of corrupting memory.
 from __future__ import annotations
 
 import ctypes as C
+import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -263,66 +265,142 @@ def filter_tau_eq11(vw: float, dy: float, keep_hz: float, min_ratio: float) -> t
     return tau.value, ratio.value
 
 
+# ---- effects (grind/effect.h): the registry, read from the library ----
+
+class EffectParam(C.Structure):
+    _fields_ = [("key", C.c_char_p), ("unit", C.c_char_p), ("to_si", C.c_double),
+                ("lo", C.c_double), ("hi", C.c_double), ("lo_open", C.c_int),
+                ("hi_open", C.c_int), ("dflt", C.c_double), ("help", C.c_char_p)]
+
+
+class EffectDesc(C.Structure):
+    """The head of grind_effect_desc up to its hooks (which Python never calls)."""
+    _fields_ = [("name", C.c_char_p), ("summary", C.c_char_p), ("order", C.c_int),
+                ("nparams", C.c_int), ("params", C.POINTER(EffectParam)),
+                ("state_bytes", C.c_size_t)]
+
+
+MAX_EFFECT_PARAMS = 8
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    key: str
+    unit: str
+    to_si: float
+    lo: float
+    hi: float
+    lo_open: bool
+    hi_open: bool
+    default: float
+    help: str
+
+    def allowed(self) -> str:
+        return (f"a number {'>' if self.lo_open else '>='} {self.lo:g} and "
+                f"{'<' if self.hi_open else '<='} {self.hi:g} ({self.unit})")
+
+    def ok(self, v: float) -> bool:
+        return (math.isfinite(v) and (v > self.lo if self.lo_open else v >= self.lo)
+                and (v < self.hi if self.hi_open else v <= self.hi))
+
+
+@dataclass(frozen=True)
+class EffectInfo:
+    name: str
+    summary: str
+    order: int
+    params: tuple[ParamInfo, ...]
+    state_bytes: int
+
+
+def _bind_effects() -> C.CDLL:
+    L = lib()
+    if not getattr(L, "_effects_bound", False):
+        P = C.POINTER
+        L.grind_sizeof_effect_param.restype, L.grind_sizeof_effect_param.argtypes = C.c_size_t, []
+        if C.sizeof(EffectParam) != L.grind_sizeof_effect_param():
+            raise GrindError("native.py's EffectParam mirror does not match grind_effect_param")
+        L.grind_effect_count.restype, L.grind_effect_count.argtypes = C.c_int, []
+        L.grind_effect_at.restype, L.grind_effect_at.argtypes = P(EffectDesc), [C.c_int]
+        L.grind_effect_params_si.restype = C.c_int
+        L.grind_effect_params_si.argtypes = [P(EffectDesc), P(C.c_double), P(C.c_double),
+                                             C.c_char_p, C.c_size_t]
+        L._effects_bound = True
+    return L
+
+
+_EFFECTS: list[EffectInfo] | None = None
+
+
+def effects() -> list[EffectInfo]:
+    """Every effect the library was built with, in the order the loop applies them."""
+    global _EFFECTS
+    if _EFFECTS is None:
+        L = _bind_effects()
+        out = []
+        for i in range(L.grind_effect_count()):
+            d = L.grind_effect_at(i).contents
+            ps = tuple(ParamInfo(q.key.decode(), q.unit.decode(), q.to_si, q.lo, q.hi,
+                                 bool(q.lo_open), bool(q.hi_open), q.dflt, q.help.decode())
+                       for q in (d.params[k] for k in range(d.nparams)))
+            out.append(EffectInfo(d.name.decode(), d.summary.decode(), d.order, ps,
+                                  int(d.state_bytes)))
+        _EFFECTS = out
+    return _EFFECTS
+
+
+def effect_check(name: str, key_values: list[float]) -> str | None:
+    """The library's verdict on an effect's key values (its ranges and its own rules): None
+    when they are allowed, else its message."""
+    L = _bind_effects()
+    i = [e.name for e in effects()].index(name)
+    v = (C.c_double * MAX_EFFECT_PARAMS)(*key_values)
+    si = (C.c_double * MAX_EFFECT_PARAMS)()
+    err = C.create_string_buffer(512)
+    if L.grind_effect_params_si(L.grind_effect_at(i), v, si, err, len(err)) != 0:
+        return err.value.decode()
+    return None
+
+
 # ---- the closed loop (grind/loop.h) ----
 
-class Effect(C.Structure):
-    _fields_ = [("name", C.c_char_p), ("self", C.c_void_p), ("pose", C.c_void_p),
-                ("compliance", C.c_void_p), ("force", C.c_void_p), ("reset", C.c_void_p),
-                ("state_bytes", C.c_size_t), ("save", C.c_void_p), ("restore", C.c_void_p)]
+class LoopModelHead(C.Structure):
+    """The head of grind_loop_model (the rest, the effects' slots, is the library's)."""
+    _fields_ = [("model", C.c_void_p), ("dyn", C.c_void_p), ("D", C.c_double * 4),
+                ("diverge_limit_m", C.c_double)]
 
 
-class LoopOut(C.Structure):
-    _fields_ = [("pose", Pose), ("disp_y_m", C.c_double), ("disp_z_m", C.c_double),
-                ("force_y_N", C.c_double), ("force_z_N", C.c_double),
-                ("extra_compliance_m_per_N", C.c_double)]
-
-
-MAX_EFFECTS = 16
-
-
-class Loop(C.Structure):
-    _fields_ = [("model", C.c_void_p), ("state", C.c_void_p), ("dyn", C.c_void_p),
-                ("D", C.c_double * 4), ("neffects", C.c_int),
-                ("effects", Effect * MAX_EFFECTS), ("diverge_limit_m", C.c_double),
-                ("step", C.c_int64), ("t_s", C.c_double), ("wheel_angle_rad", C.c_double),
-                ("u_prev", C.c_double * 2), ("u_effects", C.c_double * 2), ("out", LoopOut)]
-
-
-class Unbalance(C.Structure):
-    _fields_ = [("eccentricity_m", C.c_double), ("wheel_mass_kg", C.c_double),
-                ("phase_rad", C.c_double)]
-
-
-class Runout(C.Structure):
-    _fields_ = [("amplitude_m", C.c_double), ("phase_rad", C.c_double)]
-
-
-class Servo(C.Structure):
-    _fields_ = [("kv_per_s", C.c_double), ("velocity_bandwidth_hz", C.c_double),
-                ("feedforward", C.c_double), ("max_velocity_m_per_s", C.c_double),
-                ("st", C.c_double * 7)]
+class LoopDataHead(C.Structure):
+    """The head of grind_loop_data: the loop's step and time, for messages."""
+    _fields_ = [("step", C.c_int64), ("t_s", C.c_double)]
 
 
 def _bind_loop() -> C.CDLL:
-    L = lib()
+    L = _bind_effects()
     if not getattr(L, "_loop_bound", False):
         P = C.POINTER
-        L.grind_sizeof_loop.restype, L.grind_sizeof_loop.argtypes = C.c_size_t, []
-        if C.sizeof(Loop) != L.grind_sizeof_loop():
-            raise GrindError(f"native.py's Loop mirror has {C.sizeof(Loop)} bytes, the "
-                             f"library's has {L.grind_sizeof_loop()}: update the mirror")
-        L.grind_loop_init.restype = C.c_int
-        L.grind_loop_init.argtypes = [P(Loop), P(Model), P(State), C.c_void_p, C.c_char_p, C.c_size_t]
-        L.grind_loop_add_effect.restype, L.grind_loop_add_effect.argtypes = C.c_int, [P(Loop), P(Effect)]
+        for f in ("grind_sizeof_loop_model", "grind_sizeof_loop_data"):
+            getattr(L, f).restype, getattr(L, f).argtypes = C.c_size_t, []
+        L.grind_loop_model_init.restype = C.c_int
+        L.grind_loop_model_init.argtypes = [C.c_void_p, P(Model), C.c_void_p, C.c_char_p, C.c_size_t]
+        L.grind_effect_parse.restype = C.c_int
+        L.grind_effect_parse.argtypes = [C.c_char_p, P(P(EffectDesc)), P(C.c_double),
+                                         C.c_char_p, C.c_size_t]
+        L.grind_loop_add_effect.restype = C.c_int
+        L.grind_loop_add_effect.argtypes = [C.c_void_p, P(EffectDesc), P(C.c_double),
+                                            C.c_char_p, C.c_size_t]
+        L.grind_loop_reset.restype, L.grind_loop_reset.argtypes = None, [C.c_void_p, C.c_void_p]
         L.grind_loop_run_pass.restype = C.c_int64
-        L.grind_loop_run_pass.argtypes = [P(Loop), P(Pass), C.c_int64, C.c_int64, C.c_double, P(C.c_double)]
-        L.grind_effect_unbalance.restype, L.grind_effect_unbalance.argtypes = Effect, [P(Unbalance)]
-        L.grind_effect_runout.restype, L.grind_effect_runout.argtypes = Effect, [P(Runout)]
-        L.grind_effect_servo.restype, L.grind_effect_servo.argtypes = Effect, [P(Servo)]
+        L.grind_loop_run_pass.argtypes = [C.c_void_p, C.c_void_p, P(State), P(Pass), C.c_int64,
+                                          C.c_int64, C.c_double, P(C.c_double)]
         L.grind_zbuffer_set_heights.restype = None
         L.grind_zbuffer_set_heights.argtypes = [P(Model), P(State), P(C.c_double)]
         L._loop_bound = True
     return L
+
+
+def _aligned(nbytes: int):
+    return (C.c_double * ((nbytes + 7) // 8))()
 
 
 class ClosedLoop:
@@ -331,41 +409,34 @@ class ClosedLoop:
     def __init__(self, proc: Process, dyn_handle=None, diverge_limit_m: float = 1e-3):
         L = _bind_loop()
         self.proc = proc
-        self.loop = Loop()
-        self._keep: list = []
+        self._lm = _aligned(L.grind_sizeof_loop_model())
+        self._ld = _aligned(L.grind_sizeof_loop_data())
         err = C.create_string_buffer(512)
-        if L.grind_loop_init(C.byref(self.loop), C.byref(proc.model), proc._state, dyn_handle,
-                             err, len(err)):
+        if L.grind_loop_model_init(self._lm, C.byref(proc.model), dyn_handle, err, len(err)):
             raise GrindError(err.value.decode())
-        self.loop.diverge_limit_m = diverge_limit_m
+        LoopModelHead.from_buffer(self._lm).diverge_limit_m = diverge_limit_m
+        L.grind_loop_reset(self._lm, self._ld)
 
-    def add_unbalance(self, eccentricity_m: float, mass_kg: float, phase_rad: float) -> None:
-        ub = Unbalance(eccentricity_m, mass_kg, phase_rad)
-        self._keep.append(ub)
-        e = _bind_loop().grind_effect_unbalance(C.byref(ub))
-        _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e))
-
-    def add_servo(self, kv_per_s: float, bandwidth_hz: float, feedforward: float,
-                  max_velocity_m_per_s: float) -> None:
-        s = Servo(kv_per_s, bandwidth_hz, feedforward, max_velocity_m_per_s)
-        self._keep.append(s)
-        e = _bind_loop().grind_effect_servo(C.byref(s))
-        if _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e)):
-            raise GrindError("grind_loop_add_effect refused the servo")
-
-    def add_runout(self, amplitude_m: float, phase_rad: float) -> None:
-        r = Runout(amplitude_m, phase_rad)
-        self._keep.append(r)
-        e = _bind_loop().grind_effect_runout(C.byref(r))
-        _bind_loop().grind_loop_add_effect(C.byref(self.loop), C.byref(e))
+    def add_effect(self, text: str) -> None:
+        """Registers an effect given as the run configuration writes it ("NAME KEY=VALUE
+        ..."; config.effect_lines), parsed and checked by the library."""
+        L = _bind_loop()
+        d = C.POINTER(EffectDesc)()
+        si = (C.c_double * MAX_EFFECT_PARAMS)()
+        err = C.create_string_buffer(512)
+        if (L.grind_effect_parse(text.encode(), C.byref(d), si, err, len(err))
+                or L.grind_loop_add_effect(self._lm, d, si, err, len(err))):
+            raise GrindError(err.value.decode())
+        L.grind_loop_reset(self._lm, self._ld)   # the new effect's initial state
 
     def run_pass(self, p: Pass, k0: int, k1: int, t0: float) -> np.ndarray:
         rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
-        n = _bind_loop().grind_loop_run_pass(C.byref(self.loop), C.byref(p), k0, k1, t0,
-                                             rec.ctypes.data_as(C.POINTER(C.c_double)))
+        n = _bind_loop().grind_loop_run_pass(self._lm, self._ld, self.proc._state, C.byref(p),
+                                             k0, k1, t0, rec.ctypes.data_as(C.POINTER(C.c_double)))
         if n < 0:
-            raise GrindError(f"closed loop stopped at t = {self.loop.t_s:.6f} s (loop step "
-                             f"{self.loop.step}): {lib().grind_strerror(int(n)).decode()}; "
+            head = LoopDataHead.from_buffer(self._ld)
+            raise GrindError(f"closed loop stopped at t = {head.t_s:.6f} s (loop step "
+                             f"{head.step}): {lib().grind_strerror(int(n)).decode()}; "
                              "the structure's displacement left machine.diverge_limit_mm or "
                              "was not finite: the coupling went unstable")
         return rec

@@ -1,4 +1,5 @@
-"""The offline simulator: a programme of table strokes on a rigid machine.
+"""The offline simulator: a programme of table strokes, on a rigid machine or a machine
+file's structure, with the configured effects.
 
 Python lays out the programme (which strokes, at which X, depth and direction) and
 writes the results; every step runs inside libgrind (grind_pass_run), so the daemons that
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import native
-from .config import Config, to_si, x_positions
+from .config import Config, effect_lines, to_si, x_positions
 
 
 @dataclass
@@ -188,15 +189,8 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     structure = _structure(cfg, si)
     loop = native.ClosedLoop(proc, structure.handle if structure else None,
                              structure.mf.diverge_limit_m if structure else 1e-3)
-    ub, ro, dr = cfg["unbalance"], cfg["runout"], cfg["drives"]
-    if dr["servo"]:                 # first: the axes' positions, then the wheel's effects
-        loop.add_servo(dr["kv_per_s"], dr["velocity_bandwidth_hz"], dr["feedforward"],
-                       dr["max_velocity_m_per_min"] / 60.0)
-    if ub["eccentricity_um"] > 0:
-        loop.add_unbalance(ub["eccentricity_um"] * 1e-6, ub["wheel_mass_kg"],
-                           math.radians(ub["phase_deg"]))
-    if ro["amplitude_um"] > 0:
-        loop.add_runout(ro["amplitude_um"] * 1e-6, math.radians(ro["phase_deg"]))
+    for line in effect_lines(cfg):   # the registry's order; the daemons get the same lines
+        loop.add_effect(line)
     _initial_surface(proc, cfg, si)
     strokes = programme(cfg)
     jobs = []

@@ -2,7 +2,7 @@
  * grind.h -- the public API of libgrind, a time-domain surface grinding model.
  *
  * libgrind implements the z-buffer grinding model of "A Time-Domain Surface Grinding Model
- * for Dynamic Simulation" (the paper; shared/reference/). A disc wheel engages a z-buffer
+ * for Dynamic Simulation" (the paper; docs/model.md reads it). A disc wheel engages a z-buffer
  * workpiece step by step; the volume it removes gives the material removal rate (eqs. 2, 6),
  * and through a specific energy that depends on the equivalent chip thickness (eqs. 3-5)
  * the normal and tangential forces (eq. 1), projected with the contact angle (eq. 7),
@@ -80,7 +80,7 @@ typedef struct grind_config {
    * The paper's Table 2 uses mm, so h_ref = 1e-3 m and K = 25.99 J/mm^3 = 25.99e9 J/m^3. */
   double K_J_per_m3;              /* > 0 */
   double n;                       /* 0 <= n < 1 (eps = 1 - n > 0) */
-  double mu;                      /* Fn/Ft (shared/DESIGN.md §3), > 0 */
+  double mu;                      /* Fn/Ft, the force ratio of eq. 13 / Table 2, > 0 */
   double chip_thickness_ref_m;    /* > 0; 1e-3 for the paper's K */
 
   /* Contact stiffness (eqs. 8-10): the wheel's surface yields by Fn/kc.  INFINITY: rigid. */
@@ -154,6 +154,16 @@ typedef struct grind_output {
   double contact_deflection_m; /* eq. 9: how far the contact yielded (0 when rigid) */
   double engaged_cells;   /* segments shortened in the step */
 } grind_output;
+
+/* grind_output as an array (messages, records): the index of each member, in the
+ * struct's order, and the copies both ways. */
+enum grind_output_index {
+  GRIND_OUT_FN = 0, GRIND_OUT_FT, GRIND_OUT_FX, GRIND_OUT_FY, GRIND_OUT_FZ,
+  GRIND_OUT_TORQUE, GRIND_OUT_MRR, GRIND_OUT_DEFLECTION, GRIND_OUT_CELLS,
+  GRIND_OUT_N
+};
+GRIND_API void grind_output_to_array(const grind_output* o, double v[GRIND_OUT_N]);
+GRIND_API void grind_output_from_array(const double v[GRIND_OUT_N], grind_output* o);
 
 enum grind_warning {
   GRIND_WARN_CONTACT_NOCONV = 0, /* the contact-stiffness solve stopped before converging */
