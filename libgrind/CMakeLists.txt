@@ -11,6 +11,7 @@ set(GRIND_SOURCES
   src/programme.c
   src/loop.c
   src/effect.c
+  src/source.c
   src/identify.c
   # machine dynamics (see the block "Machine dynamics" below)
   src/dynamics.c

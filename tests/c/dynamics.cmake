@@ -52,3 +52,10 @@ target_link_libraries(test_effects PRIVATE grind::grind)
 target_compile_options(test_effects PRIVATE -Werror)
 target_compile_definitions(test_effects PRIVATE _DEFAULT_SOURCE)
 add_test(NAME loop_effects COMMAND test_effects)
+
+# Setpoint sources: the programme's poses, times, segments and paths bit for bit.
+add_executable(test_source ${CMAKE_CURRENT_LIST_DIR}/test_source.c)
+target_link_libraries(test_source PRIVATE grind::grind)
+target_compile_options(test_source PRIVATE -Werror)
+target_compile_definitions(test_source PRIVATE _DEFAULT_SOURCE)
+add_test(NAME loop_source COMMAND test_source)
