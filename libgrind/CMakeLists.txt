@@ -11,6 +11,7 @@ set(GRIND_SOURCES
   src/programme.c
   src/loop.c
   src/identify.c
+  src/runconf.c      # the co-simulation's run configuration file (grind/runconf.h)
   # machine dynamics (see the block "Machine dynamics" below)
   src/dynamics.c
   src/dynamics_sundials.c
