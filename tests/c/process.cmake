@@ -13,6 +13,7 @@ set(GRIND_PROCESS_TESTS
   zbuffer     # rebase keeps heights and forces
   programme   # pass kinematics, grind_pass_run records
   checkpoint  # write, read back, resume bit for bit; damaged files refused
+  runconf     # the run configuration file: lines, hash, numbers, model, passes, structure
 )
 
 foreach(name ${GRIND_PROCESS_TESTS})
@@ -31,6 +32,14 @@ target_link_libraries(test_alloc PRIVATE grind::grind_static)
 target_compile_options(test_alloc PRIVATE -Werror -fno-builtin-malloc -fno-builtin-free)
 target_compile_definitions(test_alloc PRIVATE _DEFAULT_SOURCE)
 add_test(NAME alloc COMMAND test_alloc)
+
+# The run configuration's out-of-memory paths, one failing allocation at a time (the same
+# allocator; libgrind's own allocations, grind_dyn_make's included).
+add_executable(test_runconf_oom ${CMAKE_CURRENT_SOURCE_DIR}/test_runconf_oom.c)
+target_link_libraries(test_runconf_oom PRIVATE grind::grind_static)
+target_compile_options(test_runconf_oom PRIVATE -Werror -fno-builtin-malloc -fno-builtin-free)
+target_compile_definitions(test_runconf_oom PRIVATE _DEFAULT_SOURCE)
+add_test(NAME runconf_oom COMMAND test_runconf_oom)
 
 # The harness itself: each deliberately failing check must fail its run.
 add_executable(test_check ${CMAKE_CURRENT_SOURCE_DIR}/test_check.c)
