@@ -36,374 +36,64 @@ static void errf(char* err, size_t errsz, const char* fmt, ...) {
 
 /* ---- configuration ---------------------------------------------------------------- */
 
-static char* trim(char* s) {
-  while (*s == ' ' || *s == '\t') s++;
-  char* e = s + strlen(s);
-  while (e > s && (e[-1] == ' ' || e[-1] == '\t' || e[-1] == '\r' || e[-1] == '\n')) *--e = 0;
-  return s;
-}
-
-int gd_conf_read(gd_conf* c, const char* path, char* err, size_t errsz) {
-  memset(c, 0, sizeof *c);
-  snprintf(c->path, sizeof c->path, "%s", path);
-  FILE* f = fopen(path, "rb");
-  if (!f) {
-    errf(err, errsz, "%s: cannot open: %s", path, strerror(errno));
-    return -1;
-  }
-  fseek(f, 0, SEEK_END);
-  long len = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  if (len < 0 || len > (1L << 30)) {
-    fclose(f);
-    errf(err, errsz, "%s: unreadable or larger than 1 GiB", path);
-    return -1;
-  }
-  c->text = malloc((size_t)len + 1);
-  if (!c->text || fread(c->text, 1, (size_t)len, f) != (size_t)len) {
-    fclose(f);
-    free(c->text);
-    c->text = NULL;
-    errf(err, errsz, "%s: read failed", path);
-    return -1;
-  }
-  fclose(f);
-  c->text[len] = 0;
-  uint64_t h = 1469598103934665603ull;
-  for (long i = 0; i < len; i++) h = (h ^ (unsigned char)c->text[i]) * 1099511628211ull;
-  c->hash = h;
-  int cap = 0, line = 0;
-  for (char* p = c->text; p && *p;) {
-    char* nl = strchr(p, '\n');
-    if (nl) *nl = 0;
-    line++;
-    char* s = trim(p);
-    p = nl ? nl + 1 : NULL;
-    if (!*s || *s == '#') continue;
-    char* eq = strchr(s, '=');
-    if (!eq) {
-      errf(err, errsz, "%s:%d: expected key = value, got '%.60s'", path, line, s);
-      gd_conf_free(c);
-      return -1;
-    }
-    *eq = 0;
-    if (c->n == cap) {
-      cap = cap ? 2 * cap : 64;
-      gd_kv* kv = realloc(c->kv, (size_t)cap * sizeof *kv);
-      if (!kv) {
-        errf(err, errsz, "%s: out of memory", path);
-        gd_conf_free(c);
-        return -1;
-      }
-      c->kv = kv;
-    }
-    c->kv[c->n++] = (gd_kv){trim(s), trim(eq + 1), line};
-  }
-  return 0;
-}
-
-void gd_conf_free(gd_conf* c) {
-  free(c->kv);
-  free(c->text);
-  c->kv = NULL;
-  c->text = NULL;
-  c->n = 0;
-}
-
-const gd_kv* gd_conf_nth(const gd_conf* c, const char* key, int i) {
-  for (int j = 0; j < c->n; j++)
-    if (!strcmp(c->kv[j].key, key) && i-- == 0) return &c->kv[j];
-  return NULL;
-}
-
-const char* gd_conf_get(const gd_conf* c, const char* key) {
-  const gd_kv* kv = gd_conf_nth(c, key, 0);
-  return kv ? kv->value : NULL;
-}
-
-int gd_conf_count(const gd_conf* c, const char* key) {
-  int n = 0;
-  for (int j = 0; j < c->n; j++) n += !strcmp(c->kv[j].key, key);
-  return n;
-}
-
-int gd_parse_double_list(const char* s, double* v, int max) {
-  int n = 0;
-  const char* p = s;
-  for (;;) {
-    while (*p == ' ' || *p == '\t') p++;
-    if (!*p) return n;
-    char* end;
-    errno = 0;
-    double x = strtod(p, &end);
-    if (end == p || (*end && *end != ' ' && *end != '\t')) return -1;
-    if (n >= max) return -1;
-    v[n++] = x;
-    p = end;
-  }
-}
-
-int gd_parse_doubles(const char* s, double* v, int n) {
-  if (!s) return -1;
-  int got = gd_parse_double_list(s, v, n);
-  if (got != n) return -1;
-  /* One more token would have made gd_parse_double_list fail (max reached). */
-  return gd_all_finite(v, n) ? 0 : -1;
-}
-
 int gd_all_finite(const double* v, int n) {
   for (int i = 0; i < n; i++)
     if (!isfinite(v[i])) return 0;
   return 1;
 }
 
-/* One double key, or INFINITY allowed when inf_ok (contact stiffness). */
-static int conf_double(const gd_conf* c, const char* key, double* out, int inf_ok, char* err,
-                       size_t errsz) {
-  const gd_kv* kv = gd_conf_nth(c, key, 0);
-  if (!kv) return 1; /* absent: keep the default */
-  double v;
-  if (gd_parse_double_list(kv->value, &v, 1) != 1 || isnan(v) || (isinf(v) && !inf_ok)) {
-    errf(err, errsz, "%s:%d: %s = '%s': expected one finite number", c->path, kv->line, key,
-         kv->value);
-    return -1;
-  }
-  *out = v;
-  return 0;
-}
-
-int gd_conf_model(const gd_conf* c, grind_model* m, char* err, size_t errsz) {
-  grind_config cfg;
-  grind_config_default(&cfg);
-  struct { const char* key; double* p; int inf_ok; } keys[] = {
-      {"cfg.wheel_diameter_m", &cfg.wheel_diameter_m, 0},
-      {"cfg.wheel_width_m", &cfg.wheel_width_m, 0},
-      {"cfg.workpiece_length_m", &cfg.workpiece_length_m, 0},
-      {"cfg.workpiece_width_m", &cfg.workpiece_width_m, 0},
-      {"cfg.dx_m", &cfg.dx_m, 0},
-      {"cfg.dy_m", &cfg.dy_m, 0},
-      {"cfg.max_grid_bytes", &cfg.max_grid_bytes, 0},
-      {"cfg.K_J_per_m3", &cfg.K_J_per_m3, 0},
-      {"cfg.n", &cfg.n, 0},
-      {"cfg.mu", &cfg.mu, 0},
-      {"cfg.chip_thickness_ref_m", &cfg.chip_thickness_ref_m, 0},
-      {"cfg.contact_stiffness_N_per_m", &cfg.contact_stiffness_N_per_m, 1},
-      {"cfg.dt_s", &cfg.dt_s, 0},
-      {"cfg.filter_tau_s", &cfg.filter_tau_s, 0},
-  };
-  for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++)
-    if (conf_double(c, keys[i].key, keys[i].p, keys[i].inf_ok, err, errsz) < 0) return -1;
-  double spin = cfg.wheel_spin;
-  if (conf_double(c, "cfg.wheel_spin", &spin, 0, err, errsz) < 0) return -1;
-  if (spin != 1 && spin != -1) {
-    errf(err, errsz, "%s: cfg.wheel_spin = %g: must be 1 or -1", c->path, spin);
-    return -1;
-  }
-  cfg.wheel_spin = (int)spin;
-  char e2[400];
-  int rc = grind_model_make(&cfg, m, e2, sizeof e2);
-  if (rc < 0) {
-    errf(err, errsz, "%s: %s", c->path, e2);
-    return -1;
-  }
-  return 0;
-}
-
-int gd_conf_passes(const gd_conf* c, grind_pass** passes, int* npasses, char* err,
-                   size_t errsz) {
-  int n = gd_conf_count(c, "pass");
-  *passes = NULL;
-  *npasses = 0;
-  if (n == 0) {
-    errf(err, errsz, "%s: no 'pass = x_m z_m speed omega direction' line", c->path);
-    return -1;
-  }
-  grind_pass* p = calloc((size_t)n, sizeof *p);
-  if (!p) return -1;
-  for (int i = 0; i < n; i++) {
-    const gd_kv* kv = gd_conf_nth(c, "pass", i);
-    double v[5];
-    if (gd_parse_doubles(kv->value, v, 5) < 0 || !(v[2] > 0) || !(v[3] > 0) ||
-        (v[4] != 1 && v[4] != -1)) {
-      errf(err, errsz, "%s:%d: pass = '%.80s': expected x_m z_m speed>0 omega>0 direction(+-1)",
-           c->path, kv->line, kv->value);
-      free(p);
-      return -1;
-    }
-    p[i] = (grind_pass){v[0], v[1], v[2], v[3], (int)v[4]};
-  }
-  *passes = p;
-  *npasses = n;
-  return 0;
-}
-
-static int conf_matrix(const gd_conf* c, const char* key, int n, double** out, char* err,
-                       size_t errsz) {
-  const gd_kv* kv = gd_conf_nth(c, key, 0);
-  if (!kv) {
-    errf(err, errsz, "%s: %s missing", c->path, key);
-    return -1;
-  }
-  double* v = malloc((size_t)(n > 0 ? n : 1) * sizeof *v);
-  if (!v || gd_parse_doubles(kv->value, v, n) < 0) {
-    errf(err, errsz, "%s:%d: %s: expected %d finite numbers", c->path, kv->line, key, n);
-    free(v);
-    return -1;
-  }
-  *out = v;
-  return 0;
-}
-
-int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, grind_loop* L,
-                    grind_state* s, char* err, size_t errsz) {
+int gd_conf_machine(const grind_runconf* c, const grind_model* m, gd_machine* mach,
+                    grind_loop* L, grind_state* s, char* err, size_t errsz) {
   memset(mach, 0, sizeof *mach);
-  mach->diverge_limit_m = 1e-3;
-  const char* kind = gd_conf_get(c, "machine.kind");
+  int rc = grind_runconf_structure(c, m, &mach->dyn, &mach->diverge_limit_m, err, errsz);
+  if (rc < 0) return rc;
   char e2[512];
-  int rc = 0;
-  if (kind && strcmp(kind, "none") != 0) {
-    grind_dyn_spec spec;
-    grind_dyn_spec_init(&spec);
-    double method = 0;
-    if (conf_double(c, "machine.method", &method, 0, err, errsz) < 0) return -1;
-    if (conf_double(c, "machine.diverge_limit_m", &mach->diverge_limit_m, 0, err, errsz) < 0)
-      return -1;
-    if (gd_parse_doubles(gd_conf_get(c, "machine.D"), spec.D, 4) < 0) {
-      errf(err, errsz, "%s: machine.D: expected 4 finite numbers", c->path);
-      return -1;
-    }
-    grind_dyn_mode* modes = NULL;
-    double *A = NULL, *B = NULL, *C = NULL;
-    if (!strcmp(kind, "modal")) {
-      int nm = gd_conf_count(c, "mode");
-      modes = calloc((size_t)(nm ? nm : 1), sizeof *modes);
-      if (!modes) return -1;
-      for (int i = 0; i < nm; i++) {
-        const gd_kv* kv = gd_conf_nth(c, "mode", i);
-        double v[11];
-        if (gd_parse_doubles(kv->value, v, 11) < 0) {
-          errf(err, errsz, "%s:%d: mode: expected 11 numbers (body kind f zeta mass d0 d1 "
-               "r0 r1 r2 r3)", c->path, kv->line);
-          free(modes);
-          return -1;
-        }
-        modes[i] = (grind_dyn_mode){(int)v[0], (int)v[1], v[2], v[3], v[4], {v[5], v[6]},
-                                    {v[7], v[8], v[9], v[10]}};
-      }
-      spec.kind = GRIND_DYN_MODAL;
-      spec.nmodes = nm;
-      spec.modes = modes;
-    } else if (!strcmp(kind, "dense")) {
-      double nd = 0;
-      if (conf_double(c, "dense.n", &nd, 0, err, errsz) != 0 || !(nd >= 1 && nd <= 4096)) {
-        errf(err, errsz, "%s: dense.n: expected 1..4096 states", c->path);
-        return -1;
-      }
-      int n = (int)nd;
-      if (conf_matrix(c, "dense.A", n * n, &A, err, errsz) < 0 ||
-          conf_matrix(c, "dense.B", 2 * n, &B, err, errsz) < 0 ||
-          conf_matrix(c, "dense.C", 2 * n, &C, err, errsz) < 0) {
-        free(A);
-        free(B);
-        return -1;
-      }
-      spec.kind = GRIND_DYN_DENSE;
-      spec.A = (grind_dyn_matrix){n, n, A};
-      spec.B = (grind_dyn_matrix){n, 2, B};
-      spec.C = (grind_dyn_matrix){2, n, C};
-    } else if (!strcmp(kind, "sparse")) {
-      /* CSR A (sparse.rowptr, sparse.colind as integers, sparse.values), dense B and C */
-      double nd = 0, nz = 0;
-      if (conf_double(c, "sparse.n", &nd, 0, err, errsz) != 0 || !(nd >= 1 && nd <= 1e6) ||
-          nd != floor(nd) || conf_double(c, "sparse.nnz", &nz, 0, err, errsz) != 0 ||
-          !(nz >= 1 && nz <= nd * nd) || nz != floor(nz)) {
-        errf(err, errsz, "%s: sparse.n, sparse.nnz: expected 1 <= n <= 1e6 states and "
-             "1 <= nnz <= n^2 entries, whole numbers", c->path);
-        return -1;
-      }
-      int n = (int)nd, nnz = (int)nz;
-      double *rp = NULL, *ci = NULL;
-      if (conf_matrix(c, "sparse.rowptr", n + 1, &rp, err, errsz) < 0 ||
-          conf_matrix(c, "sparse.colind", nnz, &ci, err, errsz) < 0 ||
-          conf_matrix(c, "sparse.values", nnz, &A, err, errsz) < 0 ||
-          conf_matrix(c, "sparse.B", 2 * n, &B, err, errsz) < 0 ||
-          conf_matrix(c, "sparse.C", 2 * n, &C, err, errsz) < 0) {
-        free(rp), free(ci), free(A), free(B);
-        return -1;
-      }
-      int* irp = malloc((size_t)(n + 1) * sizeof *irp);
-      int* ici = malloc((size_t)nnz * sizeof *ici);
-      int bad = !irp || !ici;
-      for (int i = 0; !bad && i <= n; i++) {
-        bad = rp[i] != floor(rp[i]) || rp[i] < 0 || rp[i] > nnz;
-        irp[i] = (int)rp[i];
-      }
-      for (int i = 0; !bad && i < nnz; i++) {
-        bad = ci[i] != floor(ci[i]) || ci[i] < 0 || ci[i] >= n;
-        ici[i] = (int)ci[i];
-      }
-      free(rp);
-      free(ci);
-      if (bad) {
-        errf(err, errsz, "%s: sparse.rowptr / sparse.colind: expected whole numbers in 0..nnz "
-             "and 0..n-1", c->path);
-        free(irp), free(ici), free(A), free(B), free(C);
-        return -1;
-      }
-      spec.kind = GRIND_DYN_SPARSE;
-      spec.A_csr = (grind_dyn_csr){n, nnz, irp, ici, A};
-      spec.B = (grind_dyn_matrix){n, 2, B};
-      spec.C = (grind_dyn_matrix){2, n, C};
-      rc = grind_dyn_make(&spec, m->cfg.dt_s, (int)method, &mach->dyn, e2, sizeof e2);
-      free(irp);
-      free(ici);
-      goto made;
-    } else {
-      errf(err, errsz, "%s: machine.kind = '%s': allowed: none, modal, dense, sparse", c->path,
-           kind);
-      return -1;
-    }
-    rc = grind_dyn_make(&spec, m->cfg.dt_s, (int)method, &mach->dyn, e2, sizeof e2);
-  made:
-    free(modes);
-    free(A);
-    free(B);
-    free(C);
-    if (rc < 0) {
-      errf(err, errsz, "%s: machine: %s", c->path, e2);
-      return -1;
-    }
+  if ((rc = grind_loop_init(L, m, s, mach->dyn, e2, sizeof e2)) < 0) {
+    errf(err, errsz, "%s: %s", c->path, e2);
+  } else {
+    L->diverge_limit_m = mach->diverge_limit_m;
+    rc = gd_conf_effects(c, mach, L, err, errsz);
   }
-  if (grind_loop_init(L, m, s, mach->dyn, e2, sizeof e2) < 0) {
-    errf(err, errsz, "%s", e2);
-    return -1;
+  if (rc < 0) {
+    grind_dyn_free(mach->dyn);
+    mach->dyn = NULL;
   }
-  L->diverge_limit_m = mach->diverge_limit_m;
-  int ne = gd_conf_count(c, "effect");
+  return rc;
+}
+
+int gd_conf_effects(const grind_runconf* c, gd_machine* mach, grind_loop* L, char* err,
+                    size_t errsz) {
+  int ne = grind_runconf_count(c, "effect");
   for (int i = 0; i < ne && i < GRIND_LOOP_MAX_EFFECTS; i++) {
-    const gd_kv* kv = gd_conf_nth(c, "effect", i);
+    const grind_runconf_kv* kv = grind_runconf_nth(c, "effect", i);
     char name[32];
     int off = 0;
     if (sscanf(kv->value, "%31s %n", name, &off) != 1) off = 0;
     double v[4];
     grind_effect e;
-    if (!strcmp(name, "servo") && gd_parse_doubles(kv->value + off, v, 4) == 0 && v[0] > 0 &&
+    if (!strcmp(name, "servo") && grind_runconf_doubles(kv->value + off, v, 4) == 0 && v[0] > 0 &&
         v[1] > 0 && v[2] >= 0 && v[2] <= 1 && v[3] > 0) {
       mach->servo[i] = (grind_servo){v[0], v[1], v[2], v[3], {0, {0, 0}, {0, 0}, {0, 0}}};
       e = grind_effect_servo(&mach->servo[i]);
-    } else if (!strcmp(name, "unbalance") && gd_parse_doubles(kv->value + off, v, 3) == 0) {
+    } else if (!strcmp(name, "unbalance") && grind_runconf_doubles(kv->value + off, v, 3) == 0) {
       mach->unbalance[i] = (grind_unbalance){v[0], v[1], v[2]};
       e = grind_effect_unbalance(&mach->unbalance[i]);
-    } else if (!strcmp(name, "runout") && gd_parse_doubles(kv->value + off, v, 2) == 0) {
+    } else if (!strcmp(name, "runout") && grind_runconf_doubles(kv->value + off, v, 2) == 0) {
       mach->runout[i] = (grind_runout){v[0], v[1]};
       e = grind_effect_runout(&mach->runout[i]);
     } else {
       errf(err, errsz, "%s:%d: effect = '%.60s': expected 'servo kv_per_s bandwidth_hz "
            "feedforward(0..1) max_velocity_m_per_s' (all > 0), 'unbalance e_m mass_kg "
            "phase_rad' or 'runout amplitude_m phase_rad'", c->path, kv->line, kv->value);
-      return -1;
+      return GRIND_EINVAL;
     }
-    grind_loop_add_effect(L, &e);
+    int rc = grind_loop_add_effect(L, &e);
+    if (rc < 0) {
+      errf(err, errsz, "%s:%d: effect = '%.60s': not added to the loop (%s): allowed: at "
+           "most %d effects", c->path, kv->line, kv->value,
+           rc == GRIND_ERANGE ? "its table is full" : grind_strerror(rc), GRIND_LOOP_MAX_EFFECTS);
+      return rc;
+    }
   }
   return 0;
 }

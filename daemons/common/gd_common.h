@@ -1,6 +1,7 @@
 /*
- * gd_common.h -- what both co-simulation daemons share: the run configuration file,
- * signals through a self-pipe, systemd notification, clocks and the status counters.
+ * gd_common.h -- what both co-simulation daemons share: the effects of the run
+ * configuration file (libgrind parses the rest), signals through a self-pipe, systemd
+ * notification, clocks and the status counters.
  *
  * The daemons are thin: every number comes from libgrind.  What lives here is the
  * plumbing a real daemon needs and that must be the same in both (so that a run
@@ -19,6 +20,7 @@
 #include "grind/dynamics.h"
 #include "grind/grind.h"
 #include "grind/loop.h"
+#include "grind/runconf.h"
 
 /* Decodes an LCM message of `type` from a handler's buffer into *msg; true only when
  * the whole datagram is exactly one well-formed message (untrusted input: a short,
@@ -34,44 +36,12 @@
 #define GD_DEFAULT_URL "udpm://239.255.76.67:7667?ttl=0"
 
 /* ---- run configuration file --------------------------------------------------------
- * Text, one "key = value" a line, '#' comments; the Python front end writes it from the
- * validated TOML (grindtools/cosim.py).  Doubles are C99 hexadecimal floats (Python's
- * float.hex()), so that every value arrives bit for bit; decimal is accepted too.  Keys
- * may repeat (pass, mode, effect): they are kept in file order. */
-typedef struct gd_kv {
-  char* key;
-  char* value;
-  int line;
-} gd_kv;
+ * Parsed by libgrind (grind/runconf.h: the lines, the cfg.* model, the passes and the
+ * machine's structure), the same parser ./grind identify uses.  What stays here is the
+ * part only the dynamics daemon needs: the effects (effect = ...) and the loop they go
+ * into. */
 
-typedef struct gd_conf {
-  char path[512];
-  gd_kv* kv;
-  int n;
-  char* text;          /* the file's bytes (keys and values point into it) */
-  uint64_t hash;       /* FNV-1a of the file's bytes: run_control_t.config_hash */
-} gd_conf;
-
-/* Reads path into c; -1 with a message in err (naming the file and line). */
-int gd_conf_read(gd_conf* c, const char* path, char* err, size_t errsz);
-void gd_conf_free(gd_conf* c);
-/* The value of the first key (NULL if absent); the i-th occurrence with _nth. */
-const char* gd_conf_get(const gd_conf* c, const char* key);
-const gd_kv* gd_conf_nth(const gd_conf* c, const char* key, int i);
-int gd_conf_count(const gd_conf* c, const char* key);
-/* Parses n finite doubles from s; -1 when s holds fewer, more, or non-finite ones. */
-int gd_parse_doubles(const char* s, double* v, int n);
-/* Parses up to max doubles (any finite value); returns how many, -1 on a bad token. */
-int gd_parse_double_list(const char* s, double* v, int max);
-
-/* The libgrind configuration (cfg.* keys; others keep grind_config_default) and its model. */
-int gd_conf_model(const gd_conf* c, grind_model* m, char* err, size_t errsz);
-
-/* The programme: "pass = x_m z_m table_speed_m_per_s omega_rad_per_s direction" lines. */
-int gd_conf_passes(const gd_conf* c, grind_pass** passes, int* npasses, char* err,
-                   size_t errsz);
-
-/* The structure (machine.* keys, NULL *dyn when rigid), the effects (effect = ...) and the
+/* The structure (machine.* keys, NULL dyn when rigid), the effects (effect = ...) and the
  * loop's divergence limit, set up as sim.py does (same order, same values). */
 typedef struct gd_machine {
   grind_dyn* dyn;
@@ -80,8 +50,13 @@ typedef struct gd_machine {
   grind_servo servo[GRIND_LOOP_MAX_EFFECTS];
   double diverge_limit_m;
 } gd_machine;
-int gd_conf_machine(const gd_conf* c, const grind_model* m, gd_machine* mach, grind_loop* L,
-                    grind_state* s, char* err, size_t errsz);
+/* grind_runconf_structure, grind_loop_init on it, the divergence limit, gd_conf_effects.
+ * 0 or a negative GRIND_E* code with a message (mach->dyn freed and NULL on error). */
+int gd_conf_machine(const grind_runconf* c, const grind_model* m, gd_machine* mach,
+                    grind_loop* L, grind_state* s, char* err, size_t errsz);
+/* The effect = ... lines into mach's tables and L, in file order. */
+int gd_conf_effects(const grind_runconf* c, gd_machine* mach, grind_loop* L, char* err,
+                    size_t errsz);
 
 /* ---- signals, clocks, systemd ------------------------------------------------------ */
 

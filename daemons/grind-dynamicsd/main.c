@@ -561,18 +561,18 @@ int main(int argc, char** argv) {
   static grind_state no_process; /* the loop borrows a process state it never touches
                                   * in begin/end; the process lives in grind-processd */
   char err[600];
-  gd_conf conf;
+  grind_runconf conf;
   grind_pass* passes = NULL;
   int npasses = 0;
-  if (gd_conf_read(&conf, conf_path, err, sizeof err) < 0 ||
-      gd_conf_model(&conf, &d.model, err, sizeof err) < 0 ||
-      gd_conf_passes(&conf, &passes, &npasses, err, sizeof err) < 0 ||
+  if (grind_runconf_read(&conf, conf_path, err, sizeof err) < 0 ||
+      grind_runconf_model(&conf, &d.model, err, sizeof err) < 0 ||
+      grind_runconf_passes(&conf, &passes, &npasses, err, sizeof err) < 0 ||
       gd_conf_machine(&conf, &d.model, &d.mach, &d.loop, &no_process, err, sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
-  d.config_hash = conf.hash;
-  gd_conf_free(&conf);
+  d.config_hash = grind_runconf_hash(&conf);
+  grind_runconf_free(&conf);
   int64_t* pass_start = calloc((size_t)npasses + 1, sizeof *pass_start);
   if (!pass_start) {
     fprintf(stderr, NAME ": error: out of memory\n");

@@ -658,20 +658,20 @@ int main(int argc, char** argv) {
     return 2;
   }
   char err[1000];
-  gd_conf conf;
+  grind_runconf conf;
   static procd d;
-  if (gd_conf_read(&conf, conf_path, err, sizeof err) < 0 ||
-      gd_conf_model(&conf, &d.model, err, sizeof err) < 0) {
+  if (grind_runconf_read(&conf, conf_path, err, sizeof err) < 0 ||
+      grind_runconf_model(&conf, &d.model, err, sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
-  d.config_hash = conf.hash;
+  d.config_hash = grind_runconf_hash(&conf);
   d.state = grind_state_make(&d.model, err, sizeof err);
   if (!d.state) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
-  const char* init = gd_conf_get(&conf, "initial_heights");
+  const char* init = grind_runconf_get(&conf, "initial_heights");
   if (init && read_heights(&d, init, err, sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
@@ -711,7 +711,7 @@ int main(int argc, char** argv) {
   }
   d.rt = rt_mode;
   d.hold_max = hold_max;
-  if (gd_conf_passes(&conf, &d.passes, &d.npasses, err, sizeof err) < 0) {
+  if (grind_runconf_passes(&conf, &d.passes, &d.npasses, err, sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
@@ -730,7 +730,7 @@ int main(int argc, char** argv) {
     d.nsub = (int64_t)floor(1e-6 * period_us / d.model.cfg.dt_s + 0.5);
     if (d.nsub < 1) d.nsub = 1;
   }
-  gd_conf_free(&conf);
+  grind_runconf_free(&conf);
   int sigfd = gd_signals_install();
   d.lcm = lcm_create(url);
   if (!d.lcm || sigfd < 0) {

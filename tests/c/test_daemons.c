@@ -2,8 +2,9 @@
  * test_daemons.c -- the daemons' shared code (daemons/common/gd_common.c) and the
  * generated LCM decoders under hostile input.
  *
- * conf:   the run configuration file: hexadecimal floats arrive bit-exact, repeated keys
- *         keep their order, a bad line is refused with the file and line in the message.
+ * conf:   the run configuration's machine as the dynamics daemon sets it up (structure,
+ *         loop, effects in order, bit-exact), bad effects refused with the file and line
+ *         (the parser itself: tests/c/test_runconf.c).
  * decode: every message type's decoder on random, truncated and corrupted buffers never
  *         crashes and accepts only buffers of exactly the encoded size.
  */
@@ -29,53 +30,55 @@ static int failures;
     }                                                                  \
   } while (0)
 
-static int write_file(const char* path, const char* text) {
-  FILE* f = fopen(path, "w");
-  if (!f) return -1;
-  fputs(text, f);
-  return fclose(f);
-}
-
+/* The part of the run configuration the daemons still read themselves (the library's
+ * parser has its own tests, test_runconf.c): the structure, loop and effects of
+ * gd_conf_machine, and gd_conf_effects' refusals. */
 static void test_conf(void) {
-  const char* path = "test_daemons_run.conf";
-  /* 0x1.999999999999ap-4 is 0.1 exactly as a double; 1e-5 in decimal, too. */
-  write_file(path,
-             "# comment\ncfg.dt_s = 0x1.4f8b588e368f1p-17\ncfg.dy_m = 1e-5\n"
-             "cfg.contact_stiffness_N_per_m = inf\ncfg.wheel_spin = -1\n"
-             "pass = 0x0p+0 -0x1.47ae147ae147bp-7 0x1.5555555555555p-4 0x1.14d5d4d2d3e1cp+7 1\n"
-             "pass = 0 -0.02 0.08333 138.4 -1\n");
-  gd_conf c;
+  const char* text =
+      "cfg.dt_s = 0x1.4f8b588e368f1p-17\n"
+      "machine.kind = modal\n"
+      "machine.diverge_limit_m = 0x1.0624dd2f1a9fcp-9\n"
+      "machine.D = 0 0 0 0x1.1e54c672874dbp-25\n"
+      "mode = 0 0 500 0.05 50 0 1 0 0 0 0\n"
+      "effect = servo 0x1p+4 200 1 0x1p-2\n"
+      "effect = unbalance 8e-5 30 0\n"
+      "effect = runout 1e-6 0x1.921fb54442d18p+0\n";
+  grind_runconf c;
   char err[600];
-  CHECK(gd_conf_read(&c, path, err, sizeof err) == 0);
   grind_model m;
-  CHECK(gd_conf_model(&c, &m, err, sizeof err) == 0);
-  CHECK(m.cfg.dt_s == 0x1.4f8b588e368f1p-17);
-  CHECK(m.cfg.dy_m == 1e-5);
-  CHECK(isinf(m.cfg.contact_stiffness_N_per_m) && m.cfg.wheel_spin == -1);
-  grind_pass* p;
-  int n;
-  CHECK(gd_conf_passes(&c, &p, &n, err, sizeof err) == 0 && n == 2);
-  if (n == 2) {
-    CHECK(p[0].z_m == -0x1.47ae147ae147bp-7 && p[0].direction == 1);
-    CHECK(p[1].z_m == -0.02 && p[1].direction == -1);
-    free(p);
+  static gd_machine mach;
+  static grind_loop L;
+  static grind_state s; /* borrowed by the loop, never stepped here */
+  CHECK(grind_runconf_parse(&c, text, strlen(text), "d.conf", err, sizeof err) == 0);
+  CHECK(grind_runconf_model(&c, &m, err, sizeof err) == 0);
+  CHECK(gd_conf_machine(&c, &m, &mach, &L, &s, err, sizeof err) == 0);
+  CHECK(mach.dyn != NULL && L.dyn == mach.dyn && L.neffects == 3);
+  CHECK(L.diverge_limit_m == 0x1.0624dd2f1a9fcp-9 && mach.diverge_limit_m == L.diverge_limit_m);
+  CHECK(mach.servo[0].kv_per_s == 16 && mach.servo[0].max_velocity_m_per_s == 0.25);
+  CHECK(mach.unbalance[1].eccentricity_m == 8e-5 && mach.runout[2].phase_rad == 0x1.921fb54442d18p+0);
+  /* a loop already full: the effect is refused, naming its line */
+  while (L.neffects < GRIND_LOOP_MAX_EFFECTS) {
+    grind_effect e = grind_effect_runout(&mach.runout[2]);
+    CHECK(grind_loop_add_effect(&L, &e) == 0);
   }
-  gd_conf_free(&c);
+  CHECK(gd_conf_effects(&c, &mach, &L, err, sizeof err) == GRIND_ERANGE);
+  CHECK(strstr(err, "d.conf:6:") != NULL && strstr(err, "full") != NULL);
+  grind_dyn_free(mach.dyn);
+  grind_runconf_free(&c);
 
-  write_file(path, "cfg.dt_s = 1e-5\npass = 0 0 nan 1 1\n");
-  CHECK(gd_conf_read(&c, path, err, sizeof err) == 0);
-  CHECK(gd_conf_passes(&c, &p, &n, err, sizeof err) < 0);
-  CHECK(strstr(err, "test_daemons_run.conf:2") != NULL);
-  gd_conf_free(&c);
+  const char* bad = "machine.kind = none\neffect = unbalance 1 2\n";
+  CHECK(grind_runconf_parse(&c, bad, strlen(bad), "d.conf", err, sizeof err) == 0);
+  CHECK(gd_conf_machine(&c, &m, &mach, &L, &s, err, sizeof err) == GRIND_EINVAL);
+  CHECK(strstr(err, "d.conf:2:") != NULL && mach.dyn == NULL);
+  grind_runconf_free(&c);
 
-  write_file(path, "cfg.dx_m = -1\n");
-  CHECK(gd_conf_read(&c, path, err, sizeof err) == 0);
-  CHECK(gd_conf_model(&c, &m, err, sizeof err) < 0 && strstr(err, "dx") != NULL);
-  gd_conf_free(&c);
-
-  write_file(path, "no equals sign here\n");
-  CHECK(gd_conf_read(&c, path, err, sizeof err) < 0 && strstr(err, ":1:") != NULL);
-  remove(path);
+  /* the structure's refusals come from the library, with the key; nothing is left made */
+  const char* badm = "machine.kind = modal\nmachine.D = 0 0 0 0\nmode = 0 0 500 0.05\n"
+                     "effect = runout 1e-6 0\n";
+  CHECK(grind_runconf_parse(&c, badm, strlen(badm), "d.conf", err, sizeof err) == 0);
+  CHECK(gd_conf_machine(&c, &m, &mach, &L, &s, err, sizeof err) == GRIND_EINVAL);
+  CHECK(strstr(err, "d.conf:3:") != NULL && strstr(err, "mode") != NULL && mach.dyn == NULL);
+  grind_runconf_free(&c);
 }
 
 /* Decodes buf[0..len) as every type; returns how many accepted it. */

@@ -162,7 +162,8 @@ def test_sigint_to_processd_mid_run_flushes_its_surface(tmp_path):
 
 
 def _fnv1a(data: bytes) -> int:
-    h = 1469598103934665603
+    """FNV-1a-64 with the published offset basis and prime (run_control_t.config_hash)."""
+    h = 14695981039346656037
     for b in data:
         h = ((h ^ b) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
     return h
