@@ -386,24 +386,34 @@ static int model_message(const grind_runconf* c, int rc, const char* e2, char* e
   return grind_fail(err, errsz, rc, "%s: %s", c->path, e2);
 }
 
-int grind_runconf_model(const grind_runconf* c, grind_model* m, char* err, size_t errsz) {
-  if (!c || !m) return grind_fail(err, errsz, GRIND_EINVAL, "grind_runconf_model: NULL argument");
+int grind_runconf_config(const grind_runconf* c, grind_config* cfg, char* err, size_t errsz) {
+  if (!c || !cfg)
+    return grind_fail(err, errsz, GRIND_EINVAL, "grind_runconf_config: NULL argument");
   int rc = unknown_cfg_key(c, err, errsz);
   if (rc < 0) return rc;
-  grind_config cfg;
-  grind_config_default(&cfg);
+  grind_config v;   /* *cfg is written only when every key is good */
+  grind_config_default(&v);
   for (size_t i = 0; i < NCFG_KEYS; i++) {
-    double* p = (double*)((char*)&cfg + cfg_keys[i].offset);
+    double* p = (double*)((char*)&v + cfg_keys[i].offset);
     if ((rc = conf_double(c, cfg_keys[i].key, p, cfg_keys[i].inf_ok, err, errsz)) < 0) return rc;
   }
-  double spin = cfg.wheel_spin;
+  double spin = v.wheel_spin;
   if ((rc = conf_double(c, "cfg.wheel_spin", &spin, 0, err, errsz)) < 0) return rc;
   if (spin != 1 && spin != -1) {
     const grind_runconf_kv* kv = grind_runconf_nth(c, "cfg.wheel_spin", 0);
     return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: cfg.wheel_spin = '%s': allowed: 1 or "
                       "-1", c->path, kv->line, kv->value);
   }
-  cfg.wheel_spin = (int)spin;
+  v.wheel_spin = (int)spin;
+  *cfg = v;
+  return GRIND_OK;
+}
+
+int grind_runconf_model(const grind_runconf* c, grind_model* m, char* err, size_t errsz) {
+  if (!c || !m) return grind_fail(err, errsz, GRIND_EINVAL, "grind_runconf_model: NULL argument");
+  grind_config cfg;
+  int rc = grind_runconf_config(c, &cfg, err, errsz);
+  if (rc < 0) return rc;
   char e2[400];
   rc = grind_model_make(&cfg, m, e2, sizeof e2);
   return rc < 0 ? model_message(c, rc, e2, err, errsz) : GRIND_OK;

@@ -10,7 +10,8 @@
  *              naming file:line, parse from memory == read from the file (kv and hash)
  *   hash:      FNV-1a-64 of the bytes, as computed here
  *   numbers:   grind_runconf_doubles / _double_list: counts, non-finite, bad tokens
- *   model:     cfg.* keys bit-exact into the model; errors name the file:line and key
+ *   model:     cfg.* keys bit-exact into the config and model; errors name the file:line
+ *              and key
  *   passes:    the programme in order; errors name the line
  *   structure: none/absent, modal, dense, sparse made; errors name the key
  */
@@ -214,6 +215,19 @@ static void test_numbers(void) {
 
 /* ---- model -------------------------------------------------------------------------- */
 
+/* Field by field (padding is no part of a value), doubles bit for bit. */
+static int same_config(const grind_config* a, const grind_config* b) {
+  return same_bits(a->wheel_diameter_m, b->wheel_diameter_m) &&
+         same_bits(a->wheel_width_m, b->wheel_width_m) && a->wheel_spin == b->wheel_spin &&
+         same_bits(a->workpiece_length_m, b->workpiece_length_m) &&
+         same_bits(a->workpiece_width_m, b->workpiece_width_m) && same_bits(a->dx_m, b->dx_m) &&
+         same_bits(a->dy_m, b->dy_m) && same_bits(a->max_grid_bytes, b->max_grid_bytes) &&
+         same_bits(a->K_J_per_m3, b->K_J_per_m3) && same_bits(a->n, b->n) &&
+         same_bits(a->mu, b->mu) && same_bits(a->chip_thickness_ref_m, b->chip_thickness_ref_m) &&
+         same_bits(a->contact_stiffness_N_per_m, b->contact_stiffness_N_per_m) &&
+         same_bits(a->dt_s, b->dt_s) && same_bits(a->filter_tau_s, b->filter_tau_s);
+}
+
 static void test_model(void) {
   grind_runconf c;
   grind_model m;
@@ -227,6 +241,14 @@ static void test_model(void) {
   grind_config def;
   grind_config_default(&def);
   CHECK(same_bits(m.cfg.dx_m, def.dx_m) && same_bits(m.cfg.K_J_per_m3, def.K_J_per_m3));
+  grind_config cfg;
+  CHECK_EQ_INT(grind_runconf_config(&c, &cfg, err, sizeof err), GRIND_OK);
+  CHECK(same_config(&cfg, &m.cfg));   /* the model keeps the config as given */
+  grind_runconf_free(&c);
+  /* the numbers alone: what only the model refuses, config() reads */
+  CHECK_EQ_INT(parse(&c, "cfg.dx_m = -1\n"), GRIND_OK);
+  CHECK_EQ_INT(grind_runconf_config(&c, &cfg, err, sizeof err), GRIND_OK);
+  CHECK(cfg.dx_m == -1);
   grind_runconf_free(&c);
 
   struct { const char* text; int rc; const char* parts[3]; } bad[] = {

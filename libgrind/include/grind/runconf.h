@@ -93,9 +93,14 @@ GRIND_API int grind_runconf_doubles(const char* s, double* v, int n);
  * more than max. */
 GRIND_API int grind_runconf_double_list(const char* s, double* v, int max);
 
-/* The libgrind model of the cfg.* keys (the others keep grind_config_default): each one
+/* The configuration of the cfg.* keys (the others keep grind_config_default): each one
  * finite number (cfg.contact_stiffness_N_per_m may be inf), cfg.wheel_spin 1 or -1, no
- * key twice, no cfg.* key that is not a grind_config field; then grind_model_make. */
+ * key twice, no cfg.* key that is not a grind_config field.  Not validated as a whole:
+ * for the numbers as the file has them (a log's run.conf read on another machine). */
+GRIND_API int grind_runconf_config(const grind_runconf* c, grind_config* cfg, char* err,
+                                   size_t errsz);
+/* grind_runconf_config, then grind_model_make: the model the daemons run (its refusals
+ * said as the file's key, at its line). */
 GRIND_API int grind_runconf_model(const grind_runconf* c, grind_model* m, char* err,
                                   size_t errsz);
 
