@@ -247,3 +247,18 @@ def test_pass_without_steady_state(runs, tmp_path, capsys):
     assert lo["c/0"]["reason"].startswith("no steady state") and lo["c/0"]["source"] == str(d / "cosim.lcmlog")
     assert "left out: pass c/0" in err
     assert sorted(p["pass"] for p in res["passes"]) == ["a", "b", "c/1", "d"]
+
+
+def test_bad_run_conf(runs, tmp_path, capsys):
+    # run.conf is read by libgrind's parser, the daemons' (grind/runconf.h): a line the
+    # daemons would refuse leaves that log out, naming the run.conf and the line.
+    log = copy_run(runs, "a", tmp_path / "a")
+    conf = log.parent / "run.conf"
+    lines = conf.read_text().splitlines()
+    lines.insert(3, "cfg.dt_s 0x1p-13")                 # line 4: no '='
+    conf.write_text("\n".join(lines) + "\n")
+    rc, res, err = fit(capsys, tmp_path / "fit", log, *(runs / n for n in ("b", "c", "d")))
+    assert rc == 0, err
+    lo = {x["pass"]: x["reason"] for x in res["left_out"]}
+    assert set(lo) == {"a"} and f"{conf}:4: 'cfg.dt_s 0x1p-13'" in lo["a"], lo
+    assert len(res["passes"]) == 4

@@ -149,18 +149,19 @@ def _grindmsg():
 
 
 def read_run_conf(path: Path) -> dict[str, float]:
-    """The cfg.* numbers of a run.conf (key = value, hexadecimal floats or ints)."""
-    vals: dict[str, float] = {}
-    for ln, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
-        line = line.split("#", 1)[0].strip()
-        if not line.startswith("cfg.") or "=" not in line:
-            continue
-        k, v = (s.strip() for s in line.split("=", 1))
-        try:
-            vals[k[4:]] = float.fromhex(v) if "x" in v.lower() else float(v)
-        except ValueError:
-            raise LogError(f"{path}: line {ln}: {k} = {v!r} is not a number") from None
-    return vals
+    """The cfg.* numbers of a run.conf, "cfg." stripped: the keys the file has, as libgrind
+    reads them (grind/runconf.h, the daemons' own parser: hexadecimal floats exact).  Lines
+    or cfg.* keys the daemons would refuse are refused alike: LogError with the library's
+    message, which names the file and line."""
+    from . import native
+    try:
+        rc = native.RunConf.from_file(path)
+        cfg = rc.config()
+    except native.GrindError as e:
+        msg = str(e)
+        raise LogError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+    return {name: float(getattr(cfg, name)) for name, _ in native.Config._fields_
+            if rc.get("cfg." + name) is not None}
 
 
 @dataclass

@@ -376,3 +376,113 @@ def set_heights(proc: Process, heights_m: np.ndarray) -> None:
     assert h.shape == (proc.model.nx, proc.model.ny)
     _bind_loop().grind_zbuffer_set_heights(C.byref(proc.model), proc._state,
                                            h.ctypes.data_as(C.POINTER(C.c_double)))
+
+
+# ---- the run configuration file (grind/runconf.h) ----
+
+class RunConfKV(C.Structure):
+    """grind_runconf_kv: one key = value line of a run configuration."""
+    _fields_ = [("key", C.c_char_p), ("value", C.c_char_p), ("line", C.c_int)]
+
+
+def _bind_runconf() -> C.CDLL:
+    L = lib()
+    if not getattr(L, "_runconf_bound", False):
+        P, H = C.POINTER, C.c_void_p        # H: the opaque grind_runconf*
+        sig = {
+            "grind_sizeof_runconf_kv": (C.c_size_t, []),
+            "grind_runconf_new": (H, []),
+            "grind_runconf_delete": (None, [H]),
+            "grind_runconf_read": (C.c_int, [H, C.c_char_p, C.c_char_p, C.c_size_t]),
+            "grind_runconf_parse": (C.c_int, [H, C.c_char_p, C.c_size_t, C.c_char_p,
+                                              C.c_char_p, C.c_size_t]),
+            "grind_runconf_get": (C.c_char_p, [H, C.c_char_p]),
+            "grind_runconf_nth": (P(RunConfKV), [H, C.c_char_p, C.c_int]),
+            "grind_runconf_count": (C.c_int, [H, C.c_char_p]),
+            "grind_runconf_hash": (C.c_uint64, [H]),
+            "grind_runconf_config": (C.c_int, [H, P(Config), C.c_char_p, C.c_size_t]),
+            "grind_runconf_model": (C.c_int, [H, P(Model), C.c_char_p, C.c_size_t]),
+        }
+        for name, (res, args) in sig.items():
+            fn = getattr(L, name)
+            fn.restype, fn.argtypes = res, args
+        if C.sizeof(RunConfKV) != L.grind_sizeof_runconf_kv():
+            raise GrindError(f"native.py's RunConfKV mirror has {C.sizeof(RunConfKV)} bytes, "
+                             f"the library's has {L.grind_sizeof_runconf_kv()}: update the mirror")
+        L._runconf_bound = True
+    return L
+
+
+def _text(b: bytes) -> str:
+    return b.decode("utf-8", errors="surrogateescape")
+
+
+class RunConf:
+    """A run configuration file ("run.conf", docs/cosim.md) parsed by libgrind, the parser
+    the daemons use: from_file(path) or from_text(text, name).  Refusals raise GrindError
+    with the library's message (naming the file:line, the key, the value, what is allowed)."""
+
+    def __init__(self) -> None:
+        self._lib = _bind_runconf()          # kept: __del__ may run at interpreter exit
+        self._h = self._lib.grind_runconf_new()
+        if not self._h:
+            raise GrindError("grind_runconf_new: out of memory")
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> RunConf:
+        rc = cls()
+        err = C.create_string_buffer(1024)
+        if rc._lib.grind_runconf_read(rc._h, os.fsencode(path), err, len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return rc
+
+    @classmethod
+    def from_text(cls, text: str | bytes, name: str = "(text)") -> RunConf:
+        data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+        rc = cls()
+        err = C.create_string_buffer(1024)
+        if rc._lib.grind_runconf_parse(rc._h, data, len(data), os.fsencode(name), err,
+                                       len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return rc
+
+    def close(self) -> None:
+        if getattr(self, "_h", None):
+            self._lib.grind_runconf_delete(self._h)
+            self._h = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    def get(self, key: str) -> str | None:
+        """The value of the first line with key (None if there is none)."""
+        v = self._lib.grind_runconf_get(self._h, key.encode())
+        return None if v is None else _text(v)
+
+    def values(self, key: str) -> list[str]:
+        """The values of every line with key, in file order (pass, mode, effect repeat)."""
+        k = key.encode()
+        n = self._lib.grind_runconf_count(self._h, k)
+        return [_text(self._lib.grind_runconf_nth(self._h, k, i).contents.value)
+                for i in range(n)]
+
+    @property
+    def hash(self) -> int:
+        """FNV-1a-64 of the bytes (what the daemons put in run_control_t.config_hash)."""
+        return int(self._lib.grind_runconf_hash(self._h))
+
+    def config(self) -> Config:
+        """The cfg.* keys over the defaults, as numbers (no model validation)."""
+        cfg = Config()
+        err = C.create_string_buffer(1024)
+        if self._lib.grind_runconf_config(self._h, C.byref(cfg), err, len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return cfg
+
+    def model(self) -> Model:
+        """The model the daemons run (grind_runconf_model: config, then grind_model_make)."""
+        m = Model()
+        err = C.create_string_buffer(1024)
+        if self._lib.grind_runconf_model(self._h, C.byref(m), err, len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return m
