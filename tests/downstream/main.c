@@ -1,23 +1,27 @@
 /*
  * main.c -- a downstream program on an installed libgrind: makes the paper's default
- * model, takes one step with the wheel 10 um into the workpiece, and checks that the
- * normal force is positive and finite.  Exit 0 on success.
+ * model on a 30 x 57 mm workpiece (given as run configuration text, grind/runconf.h),
+ * takes one step with the wheel 10 um into the workpiece, and checks that the normal
+ * force is positive and finite.  Exit 0 on success.
  */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include <grind/grind.h>
+#include <grind/runconf.h>
 
 int main(void) {
-  grind_config cfg;
-  grind_config_default(&cfg);
-  cfg.workpiece_length_m = 0.030;
-  cfg.workpiece_width_m = 0.057;
+  const char* text = "cfg.workpiece_length_m = 0x1.eb851eb851eb8p-6\n"   /* 0.030 */
+                     "cfg.workpiece_width_m = 0.057\n";
+  grind_runconf conf;
   grind_model model;
   char err[256] = "";
-  int rc = grind_model_make(&cfg, &model, err, sizeof err);
+  int rc = grind_runconf_parse(&conf, text, strlen(text), "main.c", err, sizeof err);
+  if (rc == GRIND_OK) rc = grind_runconf_model(&conf, &model, err, sizeof err);
+  grind_runconf_free(&conf);
   if (rc != GRIND_OK) {
-    fprintf(stderr, "grind_model_make: %s (%s)\n", err, grind_strerror(rc));
+    fprintf(stderr, "grind_runconf_model: %s (%s)\n", err, grind_strerror(rc));
     return 1;
   }
   grind_state* s = grind_state_make(&model, err, sizeof err);
