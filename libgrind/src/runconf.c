@@ -270,7 +270,8 @@ static int conf_double(const grind_runconf* c, const char* key, double* out, int
   if (rc < 0) return rc;
   if (!kv) return 1;
   double v;
-  if (grind_runconf_double_list(kv->value, &v, 1) != 1 || isnan(v) || (isinf(v) && (!inf_ok || v < 0)))
+  if (grind_runconf_double_list(kv->value, &v, 1) != 1 || isnan(v) ||
+      (isinf(v) && (!inf_ok || v < 0)))
     return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: %s = " VAL_FMT ": allowed: one finite "
                       "number%s", c->path, kv->line, key, VAL_ARG(kv->value),
                       inf_ok ? " or inf" : "");

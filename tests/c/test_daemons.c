@@ -55,7 +55,8 @@ static void test_conf(void) {
   CHECK(mach.dyn != NULL && L.dyn == mach.dyn && L.neffects == 3);
   CHECK(L.diverge_limit_m == 0x1.0624dd2f1a9fcp-9 && mach.diverge_limit_m == L.diverge_limit_m);
   CHECK(mach.servo[0].kv_per_s == 16 && mach.servo[0].max_velocity_m_per_s == 0.25);
-  CHECK(mach.unbalance[1].eccentricity_m == 8e-5 && mach.runout[2].phase_rad == 0x1.921fb54442d18p+0);
+  CHECK(mach.unbalance[1].eccentricity_m == 8e-5);
+  CHECK(mach.runout[2].phase_rad == 0x1.921fb54442d18p+0);
   /* a loop already full: the effect is refused, naming its line */
   while (L.neffects < GRIND_LOOP_MAX_EFFECTS) {
     grind_effect e = grind_effect_runout(&mach.runout[2]);

@@ -28,7 +28,9 @@
 static char dir[] = "/tmp/grind-runconf-XXXXXX";
 static char err[1000];
 
-static void path_of(char* buf, size_t n, const char* name) { snprintf(buf, n, "%s/%s", dir, name); }
+static void path_of(char* buf, size_t n, const char* name) {
+  snprintf(buf, n, "%s/%s", dir, name);
+}
 
 static int write_file(const char* path, const char* text, size_t len) {
   FILE* f = fopen(path, "wb");

@@ -1,12 +1,12 @@
 /*
  * test_runconf_oom.c -- every out-of-memory path of the run configuration (grind/runconf.h)
- * says so: GRIND_ENOMEM and a message, never a bare -1, a crash or a leak of the outputs.
+ * says so: GRIND_ENOMEM and a message, never a bare -1 or a crash.
  *
  * Linked against the static library with the allocator of alloc_count.h: each call is
  * repeated with its 1st, 2nd, ... allocation failing until one run needs no more than
  * were allowed; every failing run must return GRIND_ENOMEM with a message naming the file
- * and saying "out of memory", and leave its outputs empty.  That includes the allocations of grind_dyn_make
- * (the structure is made inside grind_runconf_structure).
+ * and saying "out of memory", and leave its outputs empty.  That includes the allocations
+ * of grind_dyn_make (the structure is made inside grind_runconf_structure).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -99,7 +99,8 @@ int main(void) {
   CHECK(walk("passes", do_passes, many) >= 1);
   CHECK(walk("modal", do_structure,
              "machine.kind = modal\nmachine.D = 0 0 0 1e-9\n"
-             "mode = 0 0 500 0.05 50 0 1 0 0 0 0\nmode = 1 1 900 0.02 0 0 0 1e-3 0 0 2e-3\n") >= 2);
+             "mode = 0 0 500 0.05 50 0 1 0 0 0 0\n"
+             "mode = 1 1 900 0.02 0 0 0 1e-3 0 0 2e-3\n") >= 2);
   CHECK(walk("dense", do_structure,
              "machine.kind = dense\nmachine.D = 0 0 0 0\ndense.n = 2\ndense.A = -1 0 0 -2\n"
              "dense.B = 1 0 0 1\ndense.C = 1 0 0 1\n") >= 4);
