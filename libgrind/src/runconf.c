@@ -312,9 +312,12 @@ static int conf_fixed(const grind_runconf* c, const char* key, double* v, int n,
                       c->path, key, why, n);
   int got = grind_runconf_double_list(kv->value, v, n);
   if (got == n && all_finite(v, n)) return GRIND_OK;
-  char what[64];
-  if (got >= 0 && got != n) snprintf(what, sizeof what, "%d given", got);
-  else snprintf(what, sizeof what, got == n ? "one is not finite" : "more, or not a number");
+  char given[32];
+  const char* what = got == n ? "one is not finite" : "more, or not a number";
+  if (got >= 0 && got != n) {
+    snprintf(given, sizeof given, "%d given", got);
+    what = given;
+  }
   return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: %s = " VAL_FMT ": allowed: %d finite "
                     "numbers (%s)", c->path, kv->line, key, VAL_ARG(kv->value), n, what);
 }
@@ -351,6 +354,10 @@ static const struct cfg_key {
     CFG_KEY(dt_s, 0), CFG_KEY(filter_tau_s, 0),
 };
 #define NCFG_KEYS (sizeof cfg_keys / sizeof cfg_keys[0])
+/* Every grind_config field has its key (the doubles here, wheel_spin apart, as an int
+ * padded to a double's size): a field added to grind.h fails to compile until it is. */
+_Static_assert(sizeof(grind_config) == (NCFG_KEYS + 1) * sizeof(double),
+               "runconf.c: cfg_keys lacks a grind_config field");
 
 /* A cfg.* key that is no grind_config field is a typo that would silently keep a
  * default: refused, with the fields allowed. */
