@@ -13,6 +13,7 @@ set(GRIND_SOURCES
   src/effect.c
   src/source.c
   src/identify.c
+  src/runconf.c      # the co-simulation's run configuration file (grind/runconf.h)
   # machine dynamics (see the block "Machine dynamics" below)
   src/dynamics.c
   src/dynamics_sundials.c

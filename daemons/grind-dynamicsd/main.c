@@ -58,7 +58,7 @@ typedef struct dynd {
   grind_model model;
   grind_loop_model lm;          /* the loop's constant part: structure and effects */
   grind_loop_data ld;           /* its changing part; no process state: that is processd's */
-  gd_machine mach;
+  grind_dyn* dyn;               /* the structure (NULL: rigid), owned */
   uint64_t config_hash;
 
   int64_t step;                 /* the step waiting for its force */
@@ -551,18 +551,18 @@ int main(int argc, char** argv) {
   }
   static dynd d;
   char err[600];
-  gd_conf conf;
+  grind_runconf conf;
   grind_pass* passes = NULL;
   int npasses = 0;
-  if (gd_conf_read(&conf, conf_path, err, sizeof err) < 0 ||
-      gd_conf_model(&conf, &d.model, err, sizeof err) < 0 ||
-      gd_conf_passes(&conf, &passes, &npasses, err, sizeof err) < 0 ||
-      gd_conf_machine(&conf, &d.model, &d.mach, &d.lm, err, sizeof err) < 0) {
+  if (grind_runconf_read(&conf, conf_path, err, sizeof err) < 0 ||
+      grind_runconf_model(&conf, &d.model, err, sizeof err) < 0 ||
+      grind_runconf_passes(&conf, &passes, &npasses, err, sizeof err) < 0 ||
+      grind_runconf_loop(&conf, &d.model, &d.lm, &d.dyn, err, sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
-  d.config_hash = conf.hash;
-  gd_conf_free(&conf);
+  d.config_hash = grind_runconf_hash(&conf);
+  grind_runconf_free(&conf);
   grind_loop_reset(&d.lm, &d.ld);
   int64_t* pass_start = calloc((size_t)npasses + 1, sizeof *pass_start);
   if (!pass_start) {
@@ -726,7 +726,7 @@ int main(int argc, char** argv) {
   if (d.rt) gd_rt_json(&rt, rt_json, sizeof rt_json); /* sorts: after the STOP went out */
   if (status_out) {
     grind_dyn_stats ds = {0};
-    if (d.mach.dyn) grind_dyn_get_stats(d.mach.dyn, &ds);
+    if (d.dyn) grind_dyn_get_stats(d.dyn, &ds);
     char extra[1600];
     int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"steps\": %lld,\n  \"passes\": %d,\n"
@@ -746,7 +746,7 @@ int main(int argc, char** argv) {
   }
   if (d.message[0]) fprintf(stderr, NAME ": %s\n", d.message);
   lcm_destroy(d.lcm);
-  grind_dyn_free(d.mach.dyn);
+  grind_dyn_free(d.dyn);
   free(passes);
   free(pass_start);
   return rc;

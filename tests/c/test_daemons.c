@@ -1,9 +1,7 @@
 /*
- * test_daemons.c -- the daemons' shared code (daemons/common/gd_common.c) and the
- * generated LCM decoders under hostile input.
+ * test_daemons.c -- the generated LCM decoders under hostile input (the run
+ * configuration the daemons read is the library's: tests/c/test_runconf.c).
  *
- * conf:   the run configuration file: hexadecimal floats arrive bit-exact, repeated keys
- *         keep their order, a bad line is refused with the file and line in the message.
  * decode: every message type's decoder on random, truncated and corrupted buffers never
  *         crashes and accepts only buffers of exactly the encoded size.
  */
@@ -28,55 +26,6 @@ static int failures;
       failures++;                                                      \
     }                                                                  \
   } while (0)
-
-static int write_file(const char* path, const char* text) {
-  FILE* f = fopen(path, "w");
-  if (!f) return -1;
-  fputs(text, f);
-  return fclose(f);
-}
-
-static void test_conf(void) {
-  const char* path = "test_daemons_run.conf";
-  /* 0x1.999999999999ap-4 is 0.1 exactly as a double; 1e-5 in decimal, too. */
-  write_file(path,
-             "# comment\ncfg.dt_s = 0x1.4f8b588e368f1p-17\ncfg.dy_m = 1e-5\n"
-             "cfg.contact_stiffness_N_per_m = inf\ncfg.wheel_spin = -1\n"
-             "pass = 0x0p+0 -0x1.47ae147ae147bp-7 0x1.5555555555555p-4 0x1.14d5d4d2d3e1cp+7 1\n"
-             "pass = 0 -0.02 0.08333 138.4 -1\n");
-  gd_conf c;
-  char err[600];
-  CHECK(gd_conf_read(&c, path, err, sizeof err) == 0);
-  grind_model m;
-  CHECK(gd_conf_model(&c, &m, err, sizeof err) == 0);
-  CHECK(m.cfg.dt_s == 0x1.4f8b588e368f1p-17);
-  CHECK(m.cfg.dy_m == 1e-5);
-  CHECK(isinf(m.cfg.contact_stiffness_N_per_m) && m.cfg.wheel_spin == -1);
-  grind_pass* p;
-  int n;
-  CHECK(gd_conf_passes(&c, &p, &n, err, sizeof err) == 0 && n == 2);
-  if (n == 2) {
-    CHECK(p[0].z_m == -0x1.47ae147ae147bp-7 && p[0].direction == 1);
-    CHECK(p[1].z_m == -0.02 && p[1].direction == -1);
-    free(p);
-  }
-  gd_conf_free(&c);
-
-  write_file(path, "cfg.dt_s = 1e-5\npass = 0 0 nan 1 1\n");
-  CHECK(gd_conf_read(&c, path, err, sizeof err) == 0);
-  CHECK(gd_conf_passes(&c, &p, &n, err, sizeof err) < 0);
-  CHECK(strstr(err, "test_daemons_run.conf:2") != NULL);
-  gd_conf_free(&c);
-
-  write_file(path, "cfg.dx_m = -1\n");
-  CHECK(gd_conf_read(&c, path, err, sizeof err) == 0);
-  CHECK(gd_conf_model(&c, &m, err, sizeof err) < 0 && strstr(err, "dx") != NULL);
-  gd_conf_free(&c);
-
-  write_file(path, "no equals sign here\n");
-  CHECK(gd_conf_read(&c, path, err, sizeof err) < 0 && strstr(err, ":1:") != NULL);
-  remove(path);
-}
 
 /* Decodes buf[0..len) as every type; returns how many accepted it. */
 static int decode_all(const unsigned char* buf, int len) {
@@ -128,7 +77,6 @@ static void test_decode(void) {
 
 int main(int argc, char** argv) {
   const char* which = argc > 1 ? argv[1] : "all";
-  if (!strcmp(which, "conf") || !strcmp(which, "all")) test_conf();
   if (!strcmp(which, "decode") || !strcmp(which, "all")) test_decode();
   if (failures) fprintf(stderr, "%d check(s) failed\n", failures);
   return failures ? 1 : 0;
