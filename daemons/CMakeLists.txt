@@ -1,15 +1,26 @@
-# The co-simulation daemons: thin C programs on libgrind and the generated LCM types.
+# The co-simulation daemons: small C programs on libgrind and the generated LCM types.
 # Linked statically to libgrind so that the installed daemons need no library path.
-add_library(grind_daemon_common STATIC common/gd_common.c)
+#   common/            what both use: plumbing (gd_common), the transport (gd_transport,
+#                      LCM today), the messages packed and checked (gd_wire)
+#   grind-dynamicsd/   the setpoint source, structure and effects (modules: dynd.h)
+#   grind-processd/    the z-buffer and force model (modules: procd.h)
+add_library(grind_daemon_common STATIC common/gd_common.c common/gd_transport_lcm.c
+                                       common/gd_wire.c)
 target_include_directories(grind_daemon_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
 target_link_libraries(grind_daemon_common PUBLIC grind::grind_static grind_lcmtypes)
+target_compile_options(grind_daemon_common PRIVATE -Werror)
 if(SYSTEMD_FOUND)
   target_compile_definitions(grind_daemon_common PRIVATE GD_HAVE_SYSTEMD)
   target_link_libraries(grind_daemon_common PRIVATE PkgConfig::SYSTEMD)
 endif()
 
+add_executable(grind-dynamicsd grind-dynamicsd/main.c grind-dynamicsd/step.c
+               grind-dynamicsd/peer.c grind-dynamicsd/snapshots.c grind-dynamicsd/recorder.c
+               grind-dynamicsd/lockstep.c grind-dynamicsd/realtime.c)
+add_executable(grind-processd grind-processd/main.c grind-processd/cut.c
+               grind-processd/peer.c grind-processd/checkpoints.c grind-processd/surface.c
+               grind-processd/realtime.c)
 foreach(d grind-processd grind-dynamicsd)
-  add_executable(${d} ${d}/main.c)
   target_link_libraries(${d} PRIVATE grind_daemon_common)
   target_compile_options(${d} PRIVATE -Werror)
   install(TARGETS ${d} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -18,7 +18,6 @@
 #include <systemd/sd-daemon.h>
 #endif
 
-#include "grindmsg_daemon_status_t.h"
 
 #ifdef SCHED_RESET_ON_FORK
 #define GD_SCHED_RESET_ON_FORK SCHED_RESET_ON_FORK
@@ -108,29 +107,6 @@ void gd_watchdog_tick(void) {
 }
 
 /* ---- status ------------------------------------------------------------------------ */
-
-void gd_publish_status(lcm_t* lcm, const char* name, int state, int64_t step,
-                       const gd_counters* k, const char* message) {
-  grindmsg_daemon_status_t st;
-  memset(&st, 0, sizeof st);
-  st.utime = gd_utime();
-  st.step = step;
-  strncpy((char*)st.name, name, sizeof st.name - 1);
-  st.pid = (int32_t)getpid();
-  st.state = state;
-  st.rx_ok = k->rx_ok;
-  st.rx_bad_decode = k->rx_bad_decode;
-  st.rx_bad_value = k->rx_bad_value;
-  st.rx_bad_step = k->rx_bad_step;
-  st.rx_duplicate = k->rx_duplicate;
-  st.tx_retransmit = k->tx_retransmit;
-  st.deadline_misses = k->deadline_misses;
-  st.late = k->late;
-  st.lost = k->lost;
-  st.process_warnings = k->process_warnings;
-  strncpy((char*)st.message, message ? message : "", sizeof st.message - 1);
-  grindmsg_daemon_status_t_publish(lcm, GD_CH_STATUS, &st);
-}
 
 static void json_string(FILE* f, const char* s) {
   fputc('"', f);

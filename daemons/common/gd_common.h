@@ -1,12 +1,12 @@
 /*
- * gd_common.h -- what both co-simulation daemons share: the effects of the run
- * configuration file (libgrind parses the rest), signals through a self-pipe, systemd
- * notification, clocks and the status counters.
+ * gd_common.h -- the plumbing both co-simulation daemons share: signals through a
+ * self-pipe, clocks, systemd notification, the status counters and report, and the
+ * real-time period loop.
  *
- * The daemons are thin: every number comes from libgrind.  What lives here is the
- * plumbing a real daemon needs and that must be the same in both (so that a run
- * configuration means the same thing to each, and a status message counts the same
- * things), kept out of the two main.c files.
+ * The daemons are thin: every number comes from libgrind, the run configuration is
+ * parsed by it (grind/runconf.h), the messages travel through gd_transport.h and are
+ * packed and checked by gd_wire.h.  What lives here is what a real daemon needs and must
+ * be the same in both (a status counts the same things in each).
  */
 #ifndef GD_COMMON_H
 #define GD_COMMON_H
@@ -15,33 +15,7 @@
 #include <stdint.h>
 #include <stdio.h>
 
-#include <lcm/lcm.h>
-
-#include "grind/dynamics.h"
 #include "grind/grind.h"
-#include "grind/loop.h"
-#include "grind/runconf.h"
-
-/* Decodes an LCM message of `type` from a handler's buffer into *msg; true only when
- * the whole datagram is exactly one well-formed message (untrusted input: a short,
- * long or malformed payload is refused, and the caller counts it). */
-#define GD_DECODE(type, rb, msg) \
-  (type##_decode((rb)->data, 0, (int)(rb)->data_size, (msg)) == (int)(rb)->data_size)
-
-/* process_force_t's out[] and raw[] are grind_output arrays (grind_output_to_array). */
-_Static_assert(GRIND_OUT_N == 9, "process_force_t.lcm's arrays hold GRIND_OUT_N doubles");
-
-#define GD_CH_AXIS "GRIND_AXIS_STATE"
-#define GD_CH_FORCE "GRIND_PROCESS_FORCE"
-#define GD_CH_STATUS "GRIND_STATUS"
-#define GD_CH_CONTROL "GRIND_RUN_CONTROL"
-#define GD_CH_SURFACE "GRIND_SURFACE"
-#define GD_DEFAULT_URL "udpm://239.255.76.67:7667?ttl=0"
-
-/* ---- run configuration file --------------------------------------------------------
- * Parsed by libgrind (grind/runconf.h: the lines, the cfg.* model, the passes and the
- * machine's structure; grind/effect.h: the effect lines), the same parser ./grind sim
- * and ./grind identify use. */
 
 /* ---- signals, clocks, systemd ------------------------------------------------------ */
 
@@ -72,9 +46,6 @@ typedef struct gd_counters {
   int64_t tx_retransmit, deadline_misses, late, lost, process_warnings;
 } gd_counters;
 
-/* Publishes a daemon_status_t on GRIND_STATUS. */
-void gd_publish_status(lcm_t* lcm, const char* name, int state, int64_t step,
-                       const gd_counters* k, const char* message);
 /* Writes the same as JSON to path (atomically: path.tmp then rename); extra is a JSON
  * fragment of further members ("" for none). */
 int gd_write_status_json(const char* path, const char* name, int state, int64_t step,
@@ -83,7 +54,6 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
 /* 1 if every one of the n doubles is finite. */
 int gd_all_finite(const double* v, int n);
 
-#endif /* GD_COMMON_H */
 
 /* ---- soft real-time mode ----------------------------------------------------------- */
 
@@ -121,3 +91,5 @@ int64_t gd_rt_wait(gd_rt* r);
 /* JSON members (no braces): periods, misses, the misses recounted from the samples,
  * latency p50/p99/max in us.  Sorts the samples. */
 void gd_rt_json(gd_rt* r, char* buf, size_t bufsz);
+
+#endif /* GD_COMMON_H */

@@ -718,3 +718,12 @@ void grind_runconf_source_free(grind_runconf_source* s) {
   free(s->poses);
   s->poses = NULL;
 }
+
+int grind_runconf_checkpoint_every(const grind_runconf* c, int64_t* every, char* err,
+                                   size_t errsz) {
+  double v = 0;
+  int rc = conf_whole(c, "checkpoint.every_steps", 0, 1e15, NULL, &v, err, errsz);
+  if (rc < 0) return rc;
+  *every = (int64_t)v;
+  return GRIND_OK;
+}

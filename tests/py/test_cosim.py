@@ -90,14 +90,68 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: str = MACHINE,
-         **extra) -> dict:
+def _machine(tmp_path: Path, machine: str = MACHINE) -> Path:
     mfile = tmp_path / "machine.toml"
     mfile.write_text(machine)
+    return mfile
+
+
+def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: str = MACHINE,
+         **extra) -> dict:
+    mfile = _machine(tmp_path, machine)
     over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
     arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
                       "fuzz": fuzz, "restart_in_stroke": restart_in_stroke})
     return run_json_script([sys.executable, "-c", SCRIPT, arg], 280)
+
+
+TABLE_SCRIPT = textwrap.dedent("""
+    import json, sys
+    from pathlib import Path
+    import numpy as np
+    from grindtools import config, cosim, sim
+    args = json.loads(sys.argv[1])
+    cfg = config.load([], [("test", k, v) for k, v in args["overrides"].items()])
+    offline = sim.run(cfg, progress=False)
+    text, info, _ = cosim.run_config(cfg)
+    (s, p, n, y0), = info["jobs"]
+    # The stroke's poses written out by hand, as grind_pass_pose computes them
+    # (y = y_start + (dir v dt) k), as a table: no programme in the run configuration.
+    vstep = (1.0 if p.direction >= 0 else -1.0) * p.table_speed_m_per_s * info["si"]["dt_s"]
+    poses = [f"pose = {p.x_m.hex()} {(y0 + vstep * k).hex()} {p.z_m.hex()} "
+             f"{p.omega_rad_per_s.hex()}" for k in range(n)]
+    keep = [ln for ln in text.splitlines() if not ln.startswith("pass =")]
+    table = "\\n".join(keep + [f"source.datum_z_m = {p.z_m.hex()}",
+                               "checkpoint.every_steps = 500"] + poses) + "\\n"
+    assert "pass =" not in table
+    facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=120,
+                      conf_text=table)
+    ref, got = offline.records[:, :16], facts["records"]
+    same = got.shape == ref.shape and bool(np.array_equal(got.view(np.uint64), ref.view(np.uint64)))
+    h, h0 = facts["heights"], offline.heights_m
+    print(json.dumps({"same": same, "steps": int(n), "status": facts["status"],
+                      "same_surface": bool(np.array_equal(h.view(np.uint64), h0.view(np.uint64))),
+                      "ckpts": sorted(q.name for q in (Path(args["work"]) / "checkpoints").glob("*"))}))
+""")
+
+
+def test_a_table_of_poses_drives_both_daemons_without_the_programme(tmp_path):
+    # The setpoint source seam: a run configuration with no pass line, only the stroke's
+    # poses one per step.  The process daemon cuts what it is sent; the forces, the
+    # structure's response and the surface are sim's for that stroke, bit for bit.
+    over = {"effects.servo.enabled": True, "effects.unbalance.enabled": True,
+            "effects.unbalance.eccentricity_um": 80.0, "workpiece.length_mm": 16.0,
+            "workpiece.width_mm": 57.0, "programme.infeed_mm": 0.01,
+            "machine.file": str(_machine(tmp_path))}
+    arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD)})
+    out = run_json_script([sys.executable, "-c", TABLE_SCRIPT, arg], 280)
+    assert out["same"] and out["same_surface"], out
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert d["source"] == "table" and d["steps"] == out["steps"] and p["segments"] == 1, d
+    # checkpoints every 500 steps inside the one segment: the newest kept beside its start
+    assert p["checkpoints_written"] == 1 + (out["steps"] - 1) // 500, p
+    assert out["ckpts"] == ["stroke-0000-step-%012d.ckpt" % (500 * ((out["steps"] - 1) // 500)),
+                            "stroke-0000.ckpt"], out["ckpts"]
 
 
 def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):

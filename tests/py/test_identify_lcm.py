@@ -215,7 +215,7 @@ def test_missing_channel(runs, tmp_path, capsys):
     d2.mkdir()
     shutil.copy2(runs / "c" / "run.conf", d2 / "run.conf")
     keep = [e for e in events(runs / "c" / "cosim.lcmlog")
-            if e[2] != "GRIND_PROCESS_FORCE" or process_force_t.decode(e[3]).pass_index != 1]
+            if e[2] != "GRIND_PROCESS_FORCE" or process_force_t.decode(e[3]).segment_start == 0]
     write_log(d2 / "cosim.lcmlog", keep)
     rc, res, err = fit(capsys, tmp_path / "fit2", d2, runs / "a", runs / "b", runs / "d")
     assert rc == 0, err
@@ -234,7 +234,7 @@ def test_pass_without_steady_state(runs, tmp_path, capsys):
     for num, ut, ch, data in events(runs / "c" / "cosim.lcmlog"):
         if ch == "GRIND_PROCESS_FORCE":
             m = process_force_t.decode(data)
-            if m.pass_index == 0:      # a force that keeps rising: no plateau
+            if m.segment_start == 0:   # the first stroke: a force that keeps rising, no plateau
                 g = 1.0 + 2e-3 * (m.step % 100000)
                 m.raw = [v * g for v in m.raw]
                 data = m.encode()

@@ -186,7 +186,8 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
                           surface_snapshot_t)
     rng = np.random.default_rng(seed)
     lc = lcm.LCM(LCM_URL)
-    a = axis_state_t(); a.step = 10**12; a.omega_rad_per_s = 100.0
+    a = axis_state_t(); a.step = 10**12; a.omega_rad_per_s = 100.0   # in range, wrong step
+    a.segment_end = -1
     nan_a = axis_state_t(); nan_a.step = 0; nan_a.z_m = float("nan"); nan_a.omega_rad_per_s = 1.0
     f = process_force_t(); f.step = 10**12
     nan_f = process_force_t(); nan_f.raw[4] = float("inf")
@@ -343,11 +344,13 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
-        checkpoints: bool = True) -> dict:
+        checkpoints: bool = True, conf_text: str | None = None) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
-    returned without records or heights (the survivor's status says how it ended)."""
+    returned without records or heights (the survivor's status says how it ended).
+    conf_text replaces the run configuration written from cfg (e.g. another setpoint
+    source: docs/cosim.md); cfg still gives the grid."""
     if mode not in ("lockstep", "realtime"):
         raise CosimError(f"mode {mode!r}: expected lockstep or realtime")
     build = build or build_dir()
@@ -356,6 +359,7 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         raise CosimError("./grind cosim creates a private network namespace (unshare --net) "
                          "and needs root")
     text, info, heights = run_config(cfg)
+    text = conf_text if conf_text is not None else text
     work.mkdir(parents=True, exist_ok=True)
     (work / "run.conf").write_text(text)
     if heights is not None:
@@ -394,7 +398,8 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         raise CosimError(f"a daemon failed: exit status {rc}; {logs}")
     rec = np.fromfile(work / "records.f64", dtype=np.float64).reshape(-1, len(native.REC_COLS))
     h = np.fromfile(work / "surface.f64", dtype=np.float64).reshape(info["nx"], info["ny"])
-    ckpts = {int(p.stem.split("-")[1]): p for p in (work / "checkpoints").glob("stroke-*.ckpt")}
+    ckpts = {int(p.stem.split("-")[1]): p for p in (work / "checkpoints").glob("stroke-*.ckpt")
+             if "-step-" not in p.name}   # the surfaces at stroke starts, not inside one
     return {"records": rec, "heights": h, "status": status, "report": report, "info": info,
             "wall_s": wall, "checkpoints": ckpts}
 

@@ -13,7 +13,8 @@ Python bindings lcm-gen made for package grindmsg (build/lcmtypes/python, or
 $GRIND_BUILD/lcmtypes/python).
 
 From GRIND_AXIS_STATE (axis_state_t) and GRIND_PROCESS_FORCE (process_force_t), joined on
-the step number, per stroke (pass_index):
+the step number, per stroke (the segments of the setpoint source, by their first step
+segment_start, numbered in order):
 
     t_s                 step * dt (dt: cfg.dt_s of the run.conf beside the log, else --dt-s)
     fn_N, ft_N          process_force_t.raw[OUT_FN], raw[OUT_FT] (the unfiltered force)
@@ -234,19 +235,27 @@ def read(path: Path, dt_s: float | None = None) -> Log:
             bad_decode[ch].append(num)
             continue
         if ch == AXIS:
-            row = (m.pass_index, m.cmd_y_m, m.cmd_z_m, m.x_m, m.omega_rad_per_s)
-            ok = m.step >= 0 and m.pass_index >= 0 and all(math.isfinite(v) for v in row[1:])
+            row = (m.segment_start, m.cmd_y_m, m.cmd_z_m, m.x_m, m.omega_rad_per_s)
+            ok = (0 <= m.segment_start <= m.step and not m.flags
+                  and all(math.isfinite(v) for v in row[1:]))
             store = axis
         else:
-            row = (m.pass_index, m.raw[force_t.OUT_FN], m.raw[force_t.OUT_FT], m.status)
-            ok = (m.step >= 0 and m.pass_index >= 0 and m.status == 0
+            row = (m.segment_start, m.raw[force_t.OUT_FN], m.raw[force_t.OUT_FT], m.status)
+            ok = (0 <= m.segment_start <= m.step and m.status == 0
                   and all(math.isfinite(v) for v in row[1:3]))
             store = force
         if not ok:
             bad_value[ch].append(num)
             continue
-        pass_of_event[num] = m.pass_index
+        pass_of_event[num] = m.segment_start
         store.setdefault(m.step, row)            # a re-sent step: the first is kept
+    # Segments by their first step -> strokes 0, 1, ... in order.
+    rank = {seg: i for i, seg in enumerate(sorted({r[0] for r in axis.values()}
+                                                  | {r[0] for r in force.values()}))}
+    for store in (axis, force):
+        for k, r in store.items():
+            store[k] = (rank[r[0]],) + r[1:]
+    pass_of_event = {e: rank[seg] for e, seg in pass_of_event.items()}
     have = ", ".join(f"{c} ({k})" for c, k in sorted(channels.items()))
     for ch, store in ((AXIS, axis), (FORCE, force)):
         if not store:

@@ -142,6 +142,11 @@ GRIND_API int grind_runconf_source_make(const grind_runconf* c, const grind_mode
                                         grind_runconf_source* out, char* err, size_t errsz);
 GRIND_API void grind_runconf_source_free(grind_runconf_source* s);
 
+/* checkpoint.every_steps (default 0: checkpoints at segment starts only): both daemons
+ * keep their restart points by this one rule. */
+GRIND_API int grind_runconf_checkpoint_every(const grind_runconf* c, int64_t* every,
+                                             char* err, size_t errsz);
+
 /* sizeof(grind_runconf_kv), for bindings that mirror it. */
 GRIND_API size_t grind_sizeof_runconf_kv(void);
 
