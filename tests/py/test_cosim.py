@@ -109,11 +109,11 @@ TABLE_SCRIPT = textwrap.dedent("""
     import json, sys
     from pathlib import Path
     import numpy as np
-    from grindtools import config, cosim, sim
+    from grindtools import config, cosim, plan, sim
     args = json.loads(sys.argv[1])
     cfg = config.load([], [("test", k, v) for k, v in args["overrides"].items()])
     offline = sim.run(cfg, progress=False)
-    text, info, _ = cosim.run_config(cfg)
+    text, info, _ = plan.make(cfg)
     (s, p, n, y0), = info["jobs"]
     # The stroke's poses written out by hand, as grind_pass_pose computes them
     # (y = y_start + (dir v dt) k), as a table: no programme in the run configuration.

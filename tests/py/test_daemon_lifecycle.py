@@ -27,11 +27,11 @@ SCRIPT = textwrap.dedent("""
     sys.path.insert(0, sys.argv[3])
     import lcm
     from grindmsg import daemon_status_t
-    from grindtools import config, cosim
+    from grindtools import config, cosim, plan
     work, build = Path(sys.argv[1]), Path(sys.argv[2])
     cfg = config.load([], [("t", "workpiece.length_mm", 260.0), ("t", "workpiece.width_mm", 57.0),
                            ("t", "programme.passes", 3)])
-    text, info, _ = cosim.run_config(cfg)
+    text, info, _ = plan.make(cfg)
     (work / "run.conf").write_text(text)
     d = cosim.daemon_paths(build)
     socks, notes = {}, {}
@@ -178,9 +178,9 @@ def test_resume_refuses_bad_checkpoints_with_a_clear_message(tmp_path):
     import signal
     import time
     sys.path.insert(0, str(ROOT / "tools"))
-    from grindtools import config, cosim, native
+    from grindtools import config, cosim, native, plan
     cfg = config.load([], [("t", "workpiece.length_mm", 30.0), ("t", "workpiece.width_mm", 57.0)])
-    text, info, _ = cosim.run_config(cfg)
+    text, info, _ = plan.make(cfg)
     conf = tmp_path / "run.conf"
     conf.write_text(text)
     ck = tmp_path / "ck"

@@ -11,7 +11,7 @@ import struct
 
 import pytest
 
-from grindtools import config, cosim, lcmlog, native
+from grindtools import config, cosim, lcmlog, native, plan
 
 TEXT = ("# a comment\n"
         "cfg.dt_s = 0x1.4f8b588e368f1p-17\n"
@@ -64,7 +64,7 @@ def test_numbers_bit_exact():
 def test_what_cosim_writes_reads_back_exactly():
     cfg = config.load([], [("t", "workpiece.length_mm", 30.0), ("t", "workpiece.width_mm", 57.0),
                            ("t", "filter.enabled", True)])
-    text, info, _ = cosim.run_config(cfg)
+    text, info, _ = plan.make(cfg)
     m = native.RunConf.from_text(text, "run.conf").model()
     assert (m.nx, m.ny) == (info["nx"], info["ny"])
     assert bits(m.cfg.filter_tau_s) == bits(info["tau"]) and info["tau"] > 0

@@ -277,6 +277,19 @@ class Structure:
                 s.A_csr = Csr(len(ip) - 1, len(v), _ptr(ip, C.c_int), _ptr(ix, C.c_int), _ptr(v))
         return s
 
+    @classmethod
+    def wrap(cls, mf: MachineFile, handle) -> "Structure":
+        """The structure the library already made from this machine file (a run
+        configuration's, grind_runconf_loop), for its figures; the handle stays its
+        maker's."""
+        self = cls.__new__(cls)
+        self.mf, self._keep = mf, []
+        self.spec = self._spec()
+        self.handle = None               # not ours to free
+        self.info = Info()
+        _bind().grind_dyn_get_info(handle, C.byref(self.info))
+        return self
+
     def method_name(self) -> str:
         return _bind().grind_dyn_method_name(self.info.method).decode()
 

@@ -181,22 +181,29 @@ def lib() -> C.CDLL:
 class Process:
     """A libgrind model and state, made once; steps run in C."""
 
-    def __init__(self, si: dict[str, float], filter_tau_s: float = 0.0):
+    def __init__(self, si: dict[str, float] | None = None, filter_tau_s: float = 0.0,
+                 model: Model | None = None):
         L = lib()
-        cfg = Config()
-        L.grind_config_default(C.byref(cfg))
-        for name, _ in Config._fields_:
-            if name in si:
-                setattr(cfg, name, si[name])
-        cfg.filter_tau_s = filter_tau_s
-        self.model = Model()
         err = C.create_string_buffer(512)
-        rc = L.grind_model_make(C.byref(cfg), C.byref(self.model), err, len(err))
-        if rc != 0:
-            raise GrindError(err.value.decode())
+        if model is None:
+            cfg = Config()
+            L.grind_config_default(C.byref(cfg))
+            for name, _ in Config._fields_:
+                if name in (si or {}):
+                    setattr(cfg, name, si[name])
+            cfg.filter_tau_s = filter_tau_s
+            model = Model()
+            if L.grind_model_make(C.byref(cfg), C.byref(model), err, len(err)) != 0:
+                raise GrindError(err.value.decode())
+        self.model = model
         self._state = L.grind_state_make(C.byref(self.model), err, len(err))
         if not self._state:
             raise GrindError(err.value.decode())
+
+    @classmethod
+    def from_runconf(cls, rc: "RunConf") -> "Process":
+        """The model of a run configuration (grind_runconf_model) and a fresh state."""
+        return cls(model=rc.model())
 
     def close(self) -> None:
         if self._state:
@@ -417,6 +424,32 @@ class ClosedLoop:
         LoopModelHead.from_buffer(self._lm).diverge_limit_m = diverge_limit_m
         L.grind_loop_reset(self._lm, self._ld)
 
+    @classmethod
+    def from_runconf(cls, proc: Process, rc: "RunConf") -> "ClosedLoop":
+        """The loop a run configuration describes (grind_runconf_loop: the structure, its
+        divergence limit, the effect lines in order), owning its structure (dyn_handle)."""
+        L = _bind_loop()
+        _bind_runconf()
+        self = cls.__new__(cls)
+        self.proc = proc
+        self._lm = _aligned(L.grind_sizeof_loop_model())
+        self._ld = _aligned(L.grind_sizeof_loop_data())
+        self.dyn_handle = C.c_void_p()
+        err = C.create_string_buffer(1024)
+        if L.grind_runconf_loop(rc._h, C.byref(proc.model), self._lm, C.byref(self.dyn_handle),
+                                err, len(err)):
+            raise GrindError(_text(err.value))
+        L.grind_loop_reset(self._lm, self._ld)
+        return self
+
+    def close(self) -> None:
+        if getattr(self, "dyn_handle", None):
+            lib().grind_dyn_free(self.dyn_handle)
+            self.dyn_handle = None
+
+    def __del__(self) -> None:
+        self.close()
+
     def add_effect(self, text: str) -> None:
         """Registers an effect given as the run configuration writes it ("NAME KEY=VALUE
         ..."; config.effect_lines), parsed and checked by the library."""
@@ -473,6 +506,11 @@ def _bind_runconf() -> C.CDLL:
             "grind_runconf_hash": (C.c_uint64, [H]),
             "grind_runconf_config": (C.c_int, [H, P(Config), C.c_char_p, C.c_size_t]),
             "grind_runconf_model": (C.c_int, [H, P(Model), C.c_char_p, C.c_size_t]),
+            "grind_runconf_loop": (C.c_int, [H, P(Model), C.c_void_p, P(C.c_void_p),
+                                             C.c_char_p, C.c_size_t]),
+            "grind_runconf_structure": (C.c_int, [H, P(Model), P(C.c_void_p), P(C.c_double),
+                                                  C.c_char_p, C.c_size_t]),
+            "grind_dyn_free": (None, [C.c_void_p]),
         }
         for name, (res, args) in sig.items():
             fn = getattr(L, name)
@@ -486,6 +524,19 @@ def _bind_runconf() -> C.CDLL:
 
 def _text(b: bytes) -> str:
     return b.decode("utf-8", errors="surrogateescape")
+
+
+class OwnedDyn:
+    """A grind_dyn the library made for us; freed with this object."""
+
+    def __init__(self, handle: C.c_void_p):
+        self._lib = _bind_runconf()
+        self.handle = handle
+
+    def __del__(self) -> None:
+        if getattr(self, "handle", None):
+            self._lib.grind_dyn_free(self.handle)
+            self.handle = None
 
 
 class RunConf:
@@ -549,6 +600,16 @@ class RunConf:
         if self._lib.grind_runconf_config(self._h, C.byref(cfg), err, len(err)) != 0:
             raise GrindError(_text(err.value))
         return cfg
+
+    def structure(self, model: Model) -> "OwnedDyn | None":
+        """The machine's structure the file describes (grind_runconf_structure), None for
+        a rigid machine."""
+        h, limit = C.c_void_p(), C.c_double()
+        err = C.create_string_buffer(1024)
+        if self._lib.grind_runconf_structure(self._h, C.byref(model), C.byref(h), C.byref(limit),
+                                             err, len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return OwnedDyn(h) if h else None
 
     def model(self) -> Model:
         """The model the daemons run (grind_runconf_model: config, then grind_model_make)."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import native
-from .config import Config, effect_lines, to_si, x_positions
+from .config import Config, x_positions
 
 
 @dataclass
@@ -137,26 +137,6 @@ class Recorder:
         return np.vstack(self.blocks)
 
 
-def _structure(cfg: Config, si: dict):
-    """The machine file's structure for this run's dt, or None for a rigid machine."""
-    path = cfg["machine"]["file"]
-    if not path:
-        return None
-    from . import machine
-    return machine.Structure(machine.load(path), si["dt_s"])
-
-
-def _initial_surface(proc: native.Process, cfg: Config, si: dict) -> None:
-    amp = cfg["workpiece"]["initial_waviness_um"] * 1e-6
-    if amp == 0:
-        return
-    lam = cfg["workpiece"]["initial_waviness_wavelength_mm"] * 1e-3
-    m = proc.model
-    y = (np.arange(m.ny) + 0.5) * si["dy_m"]
-    profile = amp * np.sin(2 * math.pi * y / lam)
-    native.set_heights(proc, np.broadcast_to(profile, (m.nx, m.ny)))
-
-
 def _mean_height(h: np.ndarray, si: dict, stroke: Stroke, y_lo: float, y_hi: float, cols: int) -> float:
     ix0 = int(round(stroke.x_mm * 1e-3 / si["dx_m"]))
     iy0, iy1 = int(y_lo / si["dy_m"]), int(y_hi / si["dy_m"])
@@ -180,28 +160,18 @@ def stroke_surface(pr: "PassResult", s: Stroke, y0: float, before: np.ndarray,
 
 
 def run(cfg: Config, progress: bool | None = None) -> Result:
-    si = to_si(cfg)
-    tau, ratio = 0.0, float("inf")
-    if cfg["filter"]["enabled"]:
-        tau, ratio = native.filter_tau_eq11(si["table_speed_m_per_s"], si["dy_m"],
-                                            cfg["filter"]["keep_hz"], cfg["filter"]["min_ratio"])
-    proc = native.Process(si, filter_tau_s=tau)
-    structure = _structure(cfg, si)
-    loop = native.ClosedLoop(proc, structure.handle if structure else None,
-                             structure.mf.diverge_limit_m if structure else 1e-3)
-    for line in effect_lines(cfg):   # the registry's order; the daemons get the same lines
-        loop.add_effect(line)
-    _initial_surface(proc, cfg, si)
-    strokes = programme(cfg)
-    jobs = []
-    total = 0
-    for s in strokes:
-        p = native.Pass(x_m=s.x_mm * 1e-3, z_m=-s.depth_mm * 1e-3,
-                        table_speed_m_per_s=si["table_speed_m_per_s"],
-                        omega_rad_per_s=si["omega_rad_per_s"], direction=s.direction)
-        n = proc.pass_steps(p)
-        jobs.append((s, p, n))
-        total += n
+    """The run cfg describes, in process: its one description (plan.make, the run
+    configuration the daemons read too) parsed by the library, which makes the model, the
+    structure with its effects, and the programme's passes from it."""
+    from . import plan
+    text, info, heights = plan.make(cfg)
+    si, tau, ratio, jobs = info["si"], info["tau"], info["ratio"], info["jobs"]
+    rc = native.RunConf.from_text(text, description_name(cfg))
+    proc = native.Process.from_runconf(rc)
+    loop = native.ClosedLoop.from_runconf(proc, rc)
+    if heights is not None:
+        native.set_heights(proc, heights)
+    total = sum(n for _, _, n, _ in jobs)
     recorder = Recorder(cfg, si, tau)
     show = cfg["output"]["progress"] if progress is None else progress
     bar = None
@@ -213,7 +183,7 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     t = 0.0
     after = proc.heights()  # the surface each stroke starts from (heights are absolute)
     try:
-        for s, p, n in jobs:
+        for s, p, n, y0 in jobs:
             proc.rebase(p.z_m)  # keep the float heights small near the cut
             before = after
             rec_pass = np.empty((n, len(native.REC_COLS)), dtype=np.float64)
@@ -222,7 +192,6 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
                 rec_pass[k:k1] = loop.run_pass(p, k, k1, t)
                 if bar:
                     bar.update(k1 - k)
-            y0 = float(native.lib().grind_pass_y_start(native.C.byref(proc.model), native.C.byref(p)))
             pr = recorder.add(s, y0, t, rec_pass)
             after = proc.heights()
             stroke_surface(pr, s, y0, before, after, si, proc.model.wheel_cols)
@@ -233,5 +202,22 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     st = proc.state
     res = Result(cfg, si, tau, ratio, recorder.records(), recorder.passes, proc.heights(),
                  proc.removed_volume_m3(), list(st.warnings))
-    res.structure = structure
+    res.structure = structure_of(cfg, loop.dyn_handle)
+    res._loop = loop            # the structure's owner lives as long as the result
     return res
+
+
+def description_name(cfg: Config) -> str:
+    """How the library's messages name the run configuration made from cfg: with the
+    machine file, whose structure it carries."""
+    path = cfg["machine"]["file"]
+    return "the run configuration" + (f" (machine file {path})" if path else "")
+
+
+def structure_of(cfg: Config, handle):
+    """The machine file's figures (static compliance, states, method) for the summary, of
+    the structure the library made (None for a rigid machine)."""
+    if not handle:
+        return None
+    from . import machine
+    return machine.Structure.wrap(machine.load(cfg["machine"]["file"]), handle)
