@@ -116,15 +116,17 @@ int grind_model_make(const grind_config* c, grind_model* m, char* err, size_t er
   double bytes = nx * ny * sizeof(float);
   if (bytes > cap) {
     grind_fail(err, errsz, GRIND_ENOMEM,
-         "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g) needs %.3g bytes; allowed: at "
-         "most max_grid_bytes = %.3g bytes%s", nx, ny, c->dx_m, c->dy_m, bytes, cap,
+         "grid of %.0f x %.0f segments (dx_m = %g, dy_m = %g) needs %.3g bytes (%.1f GiB); "
+         "allowed: at most max_grid_bytes = %.3g bytes (%.1f GiB)%s", nx, ny, c->dx_m, c->dy_m,
+         bytes, bytes / 1073741824.0, cap, cap / 1073741824.0,
          c->max_grid_bytes > 0 ? "" : " (0: half of this machine's RAM)");
     return GRIND_ENOMEM;
   }
   if (fabs(nx * c->dx_m - c->workpiece_width_m) > 1e-9 * c->workpiece_width_m + 1e-12 ||
       fabs(ny * c->dy_m - c->workpiece_length_m) > 1e-9 * c->workpiece_length_m + 1e-12)
     return grind_fail(err, errsz, GRIND_EINVAL,
-                "workpiece %g x %g m is not a whole number of cells dx_m = %g, dy_m = %g",
+                "workpiece_width_m = %g, workpiece_length_m = %g: not a whole number of cells "
+                "dx_m = %g, dy_m = %g; allowed are cells that divide the workpiece",
                 c->workpiece_width_m, c->workpiece_length_m, c->dx_m, c->dy_m);
   /* The wheel covers whole columns: a width that is not a multiple of dx would be rounded
    * to one, changing the force by up to dx/b and breaking mesh independence. */

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -273,31 +274,10 @@ def load(files: list[str] = (), overrides: list[tuple[str, str, Any]] = ()) -> C
 def check_consistency(cfg: Config) -> None:
     """Checks that involve more than one key (each message names all of them)."""
     w, wp, g, p = cfg["wheel"], cfg["workpiece"], cfg["grid"], cfg["programme"]
-    if w["width_mm"] > wp["width_mm"]:
-        raise ConfigError(f"wheel.width_mm = {w['width_mm']:g} is wider than workpiece.width_mm"
-                          f" = {wp['width_mm']:g}: the wheel must fit on the workpiece")
-    if g["dx_mm"] > w["width_mm"]:
-        raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g} is coarser than the wheel "
-                          f"(wheel.width_mm = {w['width_mm']:g}): allowed is <= the wheel width")
-    cols = w["width_mm"] / g["dx_mm"]
-    if abs(cols - round(cols)) > 1e-6 * cols:
-        raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g} does not divide wheel.width_mm = "
-                          f"{w['width_mm']:g} into whole columns ({cols:.4g}): allowed are "
-                          "values wheel.width_mm / N for a whole N (e.g. 1, 0.5, 0.25 for 57)")
-    for key, size, cell in (("dx_mm", wp["width_mm"], g["dx_mm"]),
-                            ("dy_mm", wp["length_mm"], g["dy_mm"])):
-        cells = size / cell
-        if abs(cells - round(cells)) > 1e-6 * max(1.0, cells):
-            side = "workpiece.width_mm" if key == "dx_mm" else "workpiece.length_mm"
-            raise ConfigError(f"grid.{key} = {cell:g} does not divide {side} = {size:g}: "
-                              "allowed are values giving a whole number of cells")
-    nx, ny = round(wp["width_mm"] / g["dx_mm"]), round(wp["length_mm"] / g["dy_mm"])
-    need = nx * ny * 4
-    cap = 0.5 * physical_memory()
-    if need > cap:
-        raise ConfigError(f"grid.dx_mm = {g['dx_mm']:g}, grid.dy_mm = {g['dy_mm']:g}: the z-buffer "
-                          f"of {nx} x {ny} segments needs {need / 2**30:.1f} GiB; allowed is at "
-                          f"most half of this machine's memory, {cap / 2**30:.1f} GiB")
+    from . import native
+    msg = native.model_refusal(to_si(cfg))  # the grid's and the wheel's rules: model.c's
+    if msg:
+        raise ConfigError(in_keys(msg))
     depth = p["infeed_mm"] * p["passes"]
     if depth > wp["height_mm"]:
         raise ConfigError(f"programme.infeed_mm x programme.passes = {depth:g} mm exceeds "
@@ -307,7 +287,6 @@ def check_consistency(cfg: Config) -> None:
                           f"({w['width_mm']:g} mm wide) must fit on the workpiece "
                           f"({wp['width_mm']:g} mm); allowed is <= "
                           f"{wp['width_mm'] - w['width_mm']:g}")
-    from . import native
     for e in native.effects():   # the effects' own cross-parameter rules, from the library
         sec = cfg[f"effects.{e.name}"]
         if sec["enabled"]:
@@ -318,21 +297,40 @@ def check_consistency(cfg: Config) -> None:
     if s["lambda_c_mm"] >= s["lambda_f_mm"]:
         raise ConfigError(f"surface.lambda_c_mm = {s['lambda_c_mm']:g} must be shorter than "
                           f"surface.lambda_f_mm = {s['lambda_f_mm']:g}")
-    vw = p["table_speed_m_per_min"] / 60.0
-    if cfg["filter"]["enabled"]:
-        ratio = (vw / (g["dy_mm"] * 1e-3)) / cfg["filter"]["keep_hz"]
-        if ratio < cfg["filter"]["min_ratio"]:
+    if cfg["filter"]["enabled"]:   # eq. 11's rule is the library's (grind_filter_tau_eq11)
+        f, si = cfg["filter"], to_si(cfg)
+        try:
+            native.filter_tau_eq11(si["table_speed_m_per_s"], si["dy_m"], f["keep_hz"],
+                                   f["min_ratio"])
+        except native.GrindError:
+            ratio = (si["table_speed_m_per_s"] / si["dy_m"]) / f["keep_hz"]
             raise ConfigError(
                 f"eq. 11 is not met: (table speed / grid.dy_mm) / filter.keep_hz = {ratio:.3g} is "
-                f"below filter.min_ratio = {cfg['filter']['min_ratio']:g}; refine grid.dy_mm, "
-                "raise the table speed or lower filter.keep_hz")
+                f"below filter.min_ratio = {f['min_ratio']:g}; refine grid.dy_mm, raise the "
+                "table speed or lower filter.keep_hz") from None
 
 
-def physical_memory() -> float:
-    try:
-        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError):
-        return 8e9
+# The library's config fields (SI) as the configuration's keys (shop units): to_si's
+# conversions the other way, for the library's messages.
+_FIELD_KEYS = {"wheel_diameter_m": ("wheel.diameter_mm", 1e3),
+               "wheel_width_m": ("wheel.width_mm", 1e3),
+               "workpiece_length_m": ("workpiece.length_mm", 1e3),
+               "workpiece_width_m": ("workpiece.width_mm", 1e3),
+               "dx_m": ("grid.dx_mm", 1e3), "dy_m": ("grid.dy_mm", 1e3),
+               "K_J_per_m3": ("force.K_J_per_mm3", 1e-9),
+               "contact_stiffness_N_per_m": ("force.contact_stiffness_N_per_um", 1e-6),
+               "dt_s": ("grid.dt_s", 1.0), "n": ("force.n", 1.0), "mu": ("force.mu", 1.0)}
+
+
+def in_keys(msg: str) -> str:
+    """A library message about grind_config fields, said in the configuration's keys:
+    "wheel_width_m = 0.3" becomes "wheel.width_mm = 300"."""
+    def sub(m: re.Match) -> str:
+        key, f = _FIELD_KEYS[m.group(1)]
+        v = m.group(2)
+        return f"{key} = {float(v) * f:g}" if v else key
+    names = "|".join(sorted(_FIELD_KEYS, key=len, reverse=True))
+    return re.sub(rf"\b({names})\b(?: = ([-+0-9.eE]+|inf))?", sub, msg)
 
 
 def x_positions(cfg: Config) -> list[float]:

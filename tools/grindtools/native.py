@@ -263,6 +263,22 @@ class Process:
         return float(lib().grind_zbuffer_removed_volume(C.byref(self.model), self._state))
 
 
+def model_refusal(si: dict[str, float]) -> str | None:
+    """None when grind_model_make takes the configuration (the grid's and the wheel's rules
+    live there, once), else its message (naming the grind_config fields)."""
+    L = lib()
+    cfg = Config()
+    L.grind_config_default(C.byref(cfg))
+    for name, _ in Config._fields_:
+        if name in si:
+            setattr(cfg, name, si[name])
+    m = Model()
+    err = C.create_string_buffer(512)
+    if L.grind_model_make(C.byref(cfg), C.byref(m), err, len(err)) != 0:
+        return err.value.decode()
+    return None
+
+
 def filter_tau_eq11(vw: float, dy: float, keep_hz: float, min_ratio: float) -> tuple[float, float]:
     tau, ratio = C.c_double(), C.c_double()
     rc = lib().grind_filter_tau_eq11(vw, dy, keep_hz, min_ratio, C.byref(tau), C.byref(ratio))
