@@ -129,7 +129,7 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
   char tmp[600];
   snprintf(tmp, sizeof tmp, "%s.tmp", path);
   FILE* f = fopen(tmp, "w");
-  if (!f) return -1;
+  if (!f) return GRIND_EIO;
   fprintf(f, "{\n  \"name\": ");
   json_string(f, name);
   fprintf(f, ",\n  \"pid\": %d,\n  \"state\": \"%s\",\n  \"step\": %lld,\n", (int)getpid(),
@@ -145,8 +145,8 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
   json_string(f, message);
   fprintf(f, "%s%s\n}\n", extra && *extra ? ",\n" : "", extra ? extra : "");
   int bad = ferror(f);
-  if (fclose(f) != 0 || bad) return -1;
-  return rename(tmp, path);
+  if (fclose(f) != 0 || bad) return GRIND_EIO;
+  return rename(tmp, path) == 0 ? GRIND_OK : GRIND_EIO;
 }
 
 /* ---- soft real-time mode ----------------------------------------------------------- */
@@ -181,7 +181,7 @@ int gd_rt_init(gd_rt* r, int64_t period_ns, int64_t cap) {
   r->period_ns = period_ns;
   r->cap = cap > 0 ? cap : 1;
   r->lat_ns = calloc((size_t)r->cap, sizeof *r->lat_ns);
-  if (!r->lat_ns) return -1;
+  if (!r->lat_ns) return GRIND_ENOMEM;
   memset(r->lat_ns, 0, (size_t)r->cap * sizeof *r->lat_ns); /* touch: resident when locked */
   gd_rt_start(r, 0);
   return 0;

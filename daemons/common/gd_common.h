@@ -46,8 +46,8 @@ typedef struct gd_counters {
   int64_t tx_retransmit, deadline_misses, late, lost, process_warnings;
 } gd_counters;
 
-/* Writes the same as JSON to path (atomically: path.tmp then rename); extra is a JSON
- * fragment of further members ("" for none). */
+/* Writes the status as JSON to path (atomically: path.tmp then rename); extra is a JSON
+ * fragment of further members ("" for none).  0 or GRIND_EIO. */
 int gd_write_status_json(const char* path, const char* name, int state, int64_t step,
                          const gd_counters* k, const char* message, const char* extra);
 
@@ -78,6 +78,8 @@ typedef struct gd_rt {
   int64_t cap, n;
 } gd_rt;
 
+/* 0 or GRIND_ENOMEM (the latency samples are taken here, touched so that they are resident
+ * when memory is locked). */
 int gd_rt_init(gd_rt* r, int64_t period_ns, int64_t cap);
 void gd_rt_free(gd_rt* r);
 int64_t gd_mono_ns(void);

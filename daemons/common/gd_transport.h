@@ -34,7 +34,7 @@ typedef struct gd_transport {
   gd_handlers h;
 } gd_transport;
 
-/* 0, or -1 with a message naming the URL. */
+/* 0, or GRIND_EIO with a message naming the URL. */
 int gd_transport_open(gd_transport* t, const char* url, int sigfd, gd_counters* k,
                       const gd_handlers* h, char* err, size_t errsz);
 void gd_transport_close(gd_transport* t);

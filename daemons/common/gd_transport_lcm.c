@@ -44,7 +44,7 @@ int gd_transport_open(gd_transport* t, const char* url, int sigfd, gd_counters* 
   lcm_t* lcm = lcm_create(url);
   if (!lcm) {
     snprintf(err, errsz, "cannot open LCM at %s", url);
-    return -1;
+    return GRIND_EIO;
   }
   t->lcm = lcm;
   if (h->axis) lcm_subscribe(lcm, CH_AXIS, on_axis, t);

@@ -86,7 +86,8 @@ static int parse_options(int argc, char** argv, options* o) {
   return 0;
 }
 
-/* The model, the loop and the source from the run configuration; 0 or -1 (message). */
+/* The model, the loop and the source from the run configuration; 0 or a GRIND_E* code
+ * with the message in err. */
 static int setup(dynd* d, char* err, size_t errsz) {
   grind_runconf conf;
   int rc = grind_runconf_read(&conf, d->opt.conf_path, err, errsz);
@@ -135,8 +136,8 @@ static int run_realtime(dynd* d, gd_rt* rt, char* err, size_t errsz) {
   int64_t total = d->source.table.n ? d->source.table.n
                                     : d->source.programme.first[d->source.programme.npasses];
   if (gd_rt_init(rt, (int64_t)(d->opt.period_us * 1e3), total / d->nsub + 10000) < 0) {
-    snprintf(err, errsz, "out of memory");
-    return -1;
+    snprintf(err, errsz, "out of memory for the latency samples");
+    return GRIND_ENOMEM;
   }
   gd_rt_setup(NAME, 70);
   gd_rt_start(rt, 0);

@@ -15,7 +15,7 @@ int rec_open(recorder* r, const char* path, char* err, size_t errsz) {
   if (!path) return 0;
   if (!(r->f = fopen(path, "wb"))) {
     snprintf(err, errsz, "cannot write %s: %s", path, strerror(errno));
-    return -1;
+    return GRIND_EIO;
   }
   setvbuf(r->f, NULL, _IOFBF, 1 << 20);
   return 0;
@@ -30,13 +30,13 @@ int rec_truncate(recorder* r, int64_t rows, char* err, size_t errsz) {
   off_t at = (off_t)(rows * (int64_t)(GRIND_REC_NCOLS * sizeof(double)));
   if (fflush(r->f) != 0 || ftruncate(fileno(r->f), at) != 0 || fseek(r->f, 0, SEEK_END) != 0) {
     snprintf(err, errsz, "rollback: cannot truncate the record: %s", strerror(errno));
-    return -1;
+    return GRIND_EIO;
   }
   return 0;
 }
 
 int rec_close(recorder* r) {
-  int rc = r->f && fclose(r->f) != 0 ? -1 : 0;
+  int rc = r->f && fclose(r->f) != 0 ? GRIND_EIO : GRIND_OK;
   r->f = NULL;
   return rc;
 }

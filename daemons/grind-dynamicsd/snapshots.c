@@ -19,12 +19,12 @@
 int snaps_make(snapshots* S, const dynd* d, int n) {
   memset(S, 0, sizeof *S);
   S->s = calloc((size_t)n, sizeof *S->s);
-  if (!S->s) return -1;
+  if (!S->s) return GRIND_ENOMEM;
   S->n = n;
   size_t nl = grind_loop_save_bytes(&d->lm), ns = d->source.src.state_bytes;
   for (int i = 0; i < n; i++) {
     S->s[i].step = -1;
-    if (!(S->s[i].loop = malloc(nl)) || !(S->s[i].source = malloc(ns ? ns : 1))) return -1;
+    if (!(S->s[i].loop = malloc(nl)) || !(S->s[i].source = malloc(ns ? ns : 1))) return GRIND_ENOMEM;
   }
   return 0;
 }

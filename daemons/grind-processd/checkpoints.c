@@ -131,7 +131,7 @@ static int newest(const char* dir, char* path, size_t n) {
 }
 
 /* --resume: the newest checkpoint, or the initial surface when there is none yet; 0, or
- * -1 with a message (a checkpoint that is not this run's is refused). */
+ * GRIND_EIO with a message (a checkpoint that is not this run's is refused). */
 int ckpt_resume(procd* d, char* err, size_t errsz) {
   char path[600], e2[800];
   grind_checkpoint_info info;
@@ -143,13 +143,13 @@ int ckpt_resume(procd* d, char* err, size_t errsz) {
   }
   if (grind_checkpoint_read(&d->model, d->state, &info, path, e2, sizeof e2) < 0) {
     snprintf(err, errsz, "--resume: %s", e2);
-    return -1;
+    return GRIND_EIO;
   }
   if (info.tag != d->config_hash) {
     snprintf(err, errsz, "--resume: %s was written for another run configuration (hash "
              "%016llx; %s has %016llx)", path, (unsigned long long)info.tag,
              d->opt.conf_path, (unsigned long long)d->config_hash);
-    return -1;
+    return GRIND_EIO;
   }
   d->resume_step = d->next_step = info.step;
   d->resume_index = info.pass_index;

@@ -82,7 +82,8 @@ static int parse_options(int argc, char** argv, options* o) {
   return 0;
 }
 
-/* The model, the state (initial heights, or the resumed checkpoint); 0 or -1 (message). */
+/* The model, the state (initial heights, or the resumed checkpoint); 0 or a GRIND_E*
+ * code with the message in err. */
 static int setup(procd* d, char* err, size_t errsz) {
   grind_runconf conf;
   int rc = grind_runconf_read(&conf, d->opt.conf_path, err, errsz);
@@ -95,25 +96,25 @@ static int setup(procd* d, char* err, size_t errsz) {
   if (init) snprintf(init_path, sizeof init_path, "%s", init);
   grind_runconf_free(&conf);
   if (rc < 0) return rc;
-  if (!(d->state = grind_state_make(&d->model, err, errsz))) return -1;
-  if (init_path[0] && surf_read_heights(d, init_path, err, errsz) < 0) return -1;
+  if (!(d->state = grind_state_make(&d->model, err, errsz))) return GRIND_ENOMEM;
+  if (init_path[0] && (rc = surf_read_heights(d, init_path, err, errsz)) < 0) return rc;
   d->ck.dir = d->opt.ckpt_dir;
   d->ck.keep = d->opt.keep;
   d->ck.last_index = -1;
   d->seg_start = -1;
   d->seg_index = -1;
   d->session = ((int64_t)getpid() << 32) ^ gd_utime();
-  if (d->opt.resume && ckpt_resume(d, err, errsz) < 0) return -1;
+  if (d->opt.resume && (rc = ckpt_resume(d, err, errsz)) < 0) return rc;
   d->rt = !strcmp(d->opt.mode, "realtime");
   if (d->rt) {
     d->r.nsub = (int64_t)floor(1e-6 * d->opt.period_us / d->model.cfg.dt_s + 0.5);
     if (d->r.nsub < 1) d->r.nsub = 1;
   }
   if (surf_init(d) < 0) {
-    snprintf(err, errsz, "out of memory");
-    return -1;
+    snprintf(err, errsz, "out of memory for the surface profile (%d rows)", d->model.ny);
+    return GRIND_ENOMEM;
   }
-  return 0;
+  return GRIND_OK;
 }
 
 /* Lockstep: the handlers do the work; this loop sends the status and the RESUME
@@ -141,7 +142,7 @@ static int run_lockstep(procd* d) {
 
 static int run_realtime(procd* d, gd_rt* rt, char* rt_json, size_t n) {
   int64_t cap = 600000;
-  if (gd_rt_init(rt, (int64_t)(d->opt.period_us * 1e3), cap) < 0) return -1;
+  if (gd_rt_init(rt, (int64_t)(d->opt.period_us * 1e3), cap) < 0) return GRIND_ENOMEM;
   gd_rt_setup(NAME, 60);
   gd_rt_start(rt, rt->period_ns / 2);
   int interrupted = proc_realtime(d, rt);

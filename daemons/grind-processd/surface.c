@@ -13,7 +13,7 @@
 int surf_init(procd* d) {
   d->sp.z = calloc((size_t)d->model.ny, sizeof *d->sp.z);
   d->sp.offset = -1;
-  return d->sp.z ? 0 : -1;
+  return d->sp.z ? GRIND_OK : GRIND_ENOMEM;
 }
 
 void surf_pump(procd* d, int max_tiles) {
@@ -59,16 +59,16 @@ void surf_take(procd* d, int64_t last_step) {
 int surf_write(const procd* d, const char* path) {
   size_t n = (size_t)d->model.nx * (size_t)d->model.ny;
   double* h = malloc(n * sizeof *h);
-  if (!h) return -1;
+  if (!h) return GRIND_ENOMEM;
   grind_zbuffer_heights(&d->model, d->state, h);
   char tmp[600];
   snprintf(tmp, sizeof tmp, "%s.tmp", path);
   FILE* f = fopen(tmp, "wb");
-  int rc = -1;
+  int rc = GRIND_EIO;
   if (f) {
-    rc = fwrite(h, sizeof *h, n, f) == n ? 0 : -1;
-    if (fclose(f) != 0) rc = -1;
-    if (rc == 0) rc = rename(tmp, path);
+    rc = fwrite(h, sizeof *h, n, f) == n ? GRIND_OK : GRIND_EIO;
+    if (fclose(f) != 0) rc = GRIND_EIO;
+    if (rc == GRIND_OK && rename(tmp, path) != 0) rc = GRIND_EIO;
   }
   free(h);
   return rc;
@@ -78,10 +78,10 @@ int surf_read_heights(procd* d, const char* path, char* err, size_t errsz) {
   size_t n = (size_t)d->model.nx * (size_t)d->model.ny;
   double* h = malloc(n * sizeof *h);
   FILE* f = fopen(path, "rb");
-  int rc = -1;
+  int rc = GRIND_EIO;
   if (h && f && fread(h, sizeof *h, n, f) == n && fgetc(f) == EOF && gd_all_finite(h, (int)n)) {
     grind_zbuffer_set_heights(&d->model, d->state, h);
-    rc = 0;
+    rc = GRIND_OK;
   } else {
     snprintf(err, errsz, "%s: expected %zu finite doubles (nx x ny)", path, n);
   }

@@ -3,8 +3,9 @@
 A machine file (TOML) describes the wheel-workpiece relative compliance in the contact
 frame (Y feed/tangential, Z infeed/normal) either by modes, as a modal identification of a
 hammer test gives them, or directly as a state-space model; see docs/machine.md and
-examples/machine_paper.toml.  This module checks the file (naming the entry at fault),
-turns it into libgrind's grind_dyn_spec and makes the discretised model.
+examples/machine_paper.toml.  This module checks the file (naming the entry at fault);
+plan.make writes what it holds into the run configuration, which libgrind parses into
+its structure (grind_runconf_structure) for ./grind sim and the daemons alike.
 """
 
 from __future__ import annotations
@@ -22,28 +23,6 @@ from .config import ConfigError, read_toml
 
 BODIES = {"wheel": 0, "workpiece": 1}
 METHODS = {"auto": 0, "zoh": 1, "sundials": 2, "arkode-fixed": 3}
-
-
-class Mode(C.Structure):
-    _fields_ = [("body", C.c_int), ("kind", C.c_int), ("f_hz", C.c_double),
-                ("zeta", C.c_double), ("mass_kg", C.c_double), ("dir", C.c_double * 2),
-                ("residue", C.c_double * 4)]
-
-
-class Matrix(C.Structure):
-    _fields_ = [("rows", C.c_int), ("cols", C.c_int), ("v", C.POINTER(C.c_double))]
-
-
-class Csr(C.Structure):
-    _fields_ = [("n", C.c_int), ("nnz", C.c_int), ("rowptr", C.POINTER(C.c_int)),
-                ("colind", C.POINTER(C.c_int)), ("values", C.POINTER(C.c_double))]
-
-
-class Spec(C.Structure):
-    _fields_ = [("kind", C.c_int), ("nmodes", C.c_int), ("modes", C.POINTER(Mode)),
-                ("A", Matrix), ("A_csr", Csr), ("B", Matrix), ("C", Matrix),
-                ("D", C.c_double * 4), ("cvode_rtol", C.c_double), ("cvode_atol", C.c_double),
-                ("auto_zoh_max_states", C.c_int)]
 
 
 class Info(C.Structure):
@@ -198,116 +177,27 @@ def _load_state_space(path: str, ss: dict[str, Any], mf: MachineFile) -> None:
     mf.D = np.zeros((2, 2)) if D is None else _matrix(where, "state_space.D_um_per_N", D, (2, 2)) * 1e-6
 
 
-def _ptr(a: np.ndarray, ctype=C.c_double):
-    return a.ctypes.data_as(C.POINTER(ctype))
-
-
 def _bind() -> C.CDLL:
     L = native.lib()
     if not getattr(L, "_dyn_bound", False):
-        P = C.POINTER
-        L.grind_dyn_make.restype = C.c_int
-        L.grind_dyn_make.argtypes = [P(Spec), C.c_double, C.c_int, P(C.c_void_p), C.c_char_p, C.c_size_t]
-        L.grind_dyn_free.restype, L.grind_dyn_free.argtypes = None, [C.c_void_p]
-        L.grind_dyn_get_info.restype, L.grind_dyn_get_info.argtypes = None, [C.c_void_p, P(Info)]
-        L.grind_dyn_static_compliance.restype = C.c_int
-        L.grind_dyn_static_compliance.argtypes = [P(Spec), P(C.c_double), C.c_char_p, C.c_size_t]
-        L.grind_dyn_frf.restype = C.c_int
-        L.grind_dyn_frf.argtypes = [P(Spec), C.c_int, P(C.c_double), P(C.c_double), P(C.c_double),
-                                    C.c_char_p, C.c_size_t]
-        L.grind_dyn_advance.restype = C.c_int
-        L.grind_dyn_advance.argtypes = [C.c_void_p, P(C.c_double)]
-        L.grind_dyn_output.restype = None
-        L.grind_dyn_output.argtypes = [C.c_void_p, P(C.c_double), P(C.c_double)]
-        L.grind_dyn_last_error.restype, L.grind_dyn_last_error.argtypes = C.c_char_p, [C.c_void_p]
+        L.grind_dyn_get_info.restype = None
+        L.grind_dyn_get_info.argtypes = [C.c_void_p, C.POINTER(Info)]
         L.grind_dyn_method_name.restype, L.grind_dyn_method_name.argtypes = C.c_char_p, [C.c_int]
         L._dyn_bound = True
     return L
 
 
 class Structure:
-    """A machine file realised as libgrind's grind_dyn for a time step dt."""
+    """The figures of a structure libgrind made from a machine file (the run
+    configuration's: grind_runconf_loop or grind_runconf_structure), for the summary."""
 
-    def __init__(self, mf: MachineFile, dt_s: float):
-        L = _bind()
+    def __init__(self, mf: MachineFile, handle):
         self.mf = mf
-        self._keep: list[Any] = []
-        self.spec = self._spec()
-        handle = C.c_void_p()
-        err = C.create_string_buffer(512)
-        rc = L.grind_dyn_make(C.byref(self.spec), dt_s, METHODS[mf.method], C.byref(handle), err, len(err))
-        if rc != 0:
-            raise ConfigError(f"{mf.path}: {err.value.decode()}")
-        self.handle = handle
-        self.info = Info()
-        L.grind_dyn_get_info(handle, C.byref(self.info))
-
-    def _spec(self) -> Spec:
-        mf, s = self.mf, Spec()
-        s.D[:] = list(mf.D.ravel())
-        if mf.A is None and mf.A_csr is None:
-            s.kind = 0
-            modes = (Mode * max(1, len(mf.modes)))()
-            for i, md in enumerate(mf.modes):
-                modes[i].body = BODIES[md["body"]]
-                modes[i].f_hz, modes[i].zeta = md["f_hz"], md["zeta"]
-                if "residue" in md:
-                    modes[i].kind = 1
-                    modes[i].residue[:] = list(md["residue"].ravel())
-                else:
-                    modes[i].kind = 0
-                    modes[i].mass_kg = md["mass_kg"]
-                    modes[i].dir[:] = list(md["dir"])
-            s.nmodes, s.modes = len(mf.modes), modes
-            self._keep.append(modes)
-        else:
-            B, Cm = (np.ascontiguousarray(x, dtype=float) for x in (mf.B, mf.Cm))
-            self._keep += [B, Cm]
-            s.B = Matrix(B.shape[0], B.shape[1], _ptr(B))
-            s.C = Matrix(Cm.shape[0], Cm.shape[1], _ptr(Cm))
-            if mf.A is not None:
-                s.kind = 1
-                A = np.ascontiguousarray(mf.A, dtype=float)
-                self._keep.append(A)
-                s.A = Matrix(A.shape[0], A.shape[1], _ptr(A))
-            else:
-                s.kind = 2
-                ip, ix, v = (np.ascontiguousarray(x) for x in mf.A_csr)
-                self._keep += [ip, ix, v]
-                s.A_csr = Csr(len(ip) - 1, len(v), _ptr(ip, C.c_int), _ptr(ix, C.c_int), _ptr(v))
-        return s
-
-    @classmethod
-    def wrap(cls, mf: MachineFile, handle) -> "Structure":
-        """The structure the library already made from this machine file (a run
-        configuration's, grind_runconf_loop), for its figures; the handle stays its
-        maker's."""
-        self = cls.__new__(cls)
-        self.mf, self._keep = mf, []
-        self.spec = self._spec()
-        self.handle = None               # not ours to free
         self.info = Info()
         _bind().grind_dyn_get_info(handle, C.byref(self.info))
-        return self
 
     def method_name(self) -> str:
         return _bind().grind_dyn_method_name(self.info.method).decode()
 
     def static_compliance(self) -> np.ndarray:
         return np.array(self.info.static_compliance[:]).reshape(2, 2)
-
-    def frf(self, f_hz: np.ndarray) -> np.ndarray:
-        f = np.ascontiguousarray(f_hz, dtype=float)
-        re, im = np.empty(4 * len(f)), np.empty(4 * len(f))
-        err = C.create_string_buffer(512)
-        if _bind().grind_dyn_frf(C.byref(self.spec), len(f), _ptr(f), _ptr(re), _ptr(im), err, len(err)):
-            raise ConfigError(err.value.decode())
-        return (re + 1j * im).reshape(len(f), 2, 2)
-
-    def close(self) -> None:
-        if getattr(self, "handle", None):
-            _bind().grind_dyn_free(self.handle)
-            self.handle = None
-
-    def __del__(self) -> None:
-        self.close()

@@ -220,4 +220,4 @@ def structure_of(cfg: Config, handle):
     if not handle:
         return None
     from . import machine
-    return machine.Structure.wrap(machine.load(cfg["machine"]["file"]), handle)
+    return machine.Structure(machine.load(cfg["machine"]["file"]), handle)
