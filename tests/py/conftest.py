@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -92,9 +93,13 @@ def cosim_marks(timeout_s: int) -> list:
 def cosim_env() -> dict[str, str]:
     """The environment of a co-simulation subprocess: the tools, and the daemons' build
     and its libgrind.so (GRIND_LIB), so that sim and daemons run the same library."""
-    return {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
-            "GRIND_LIB": str(COSIM_BUILD / "libgrind" / "libgrind.so"),
-            "GRIND_BUILD": str(COSIM_BUILD)}
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "PYTHONPATH": str(ROOT / "tools"),
+           "GRIND_LIB": str(COSIM_BUILD / "libgrind" / "libgrind.so"),
+           "GRIND_BUILD": str(COSIM_BUILD)}
+    # a sanitizer build (GRIND_SANITIZE) runs with its runtime preloaded and its options
+    env.update({k: os.environ[k] for k in ("LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS")
+                if k in os.environ})
+    return env
 
 
 def run_json_script(argv: list[str], timeout_s: float) -> dict:
