@@ -90,7 +90,7 @@ else
   new_what=$new
 fi
 
-# Scratch: half-extracted sources and the runs' output; removed whatever happens.
+# Scratch: the runs' output (and the table); removed whatever happens.
 scratch=$(mktemp -d "${TMPDIR:-/tmp}/grind-compare.XXXXXX")
 cleanup() { rm -rf "$scratch"; }
 trap cleanup EXIT
