@@ -37,6 +37,10 @@ typedef struct gd_transport {
 /* 0, or GRIND_EIO with a message naming the URL. */
 int gd_transport_open(gd_transport* t, const char* url, int sigfd, gd_counters* k,
                       const gd_handlers* h, char* err, size_t errsz);
+/* A daemon's start: SIGINT/SIGTERM through the self-pipe (gd_signals_install), the
+ * transport opened with handlers called with user; 0 or GRIND_EIO with a message. */
+int gd_transport_start(gd_transport* t, const char* url, gd_counters* k,
+                       const gd_handlers* h, void* user, char* err, size_t errsz);
 void gd_transport_close(gd_transport* t);
 /* Waits up to timeout_s for a message or a signal and handles one message: 1 handled, 0
  * nothing came, -1 a signal (t->interrupted is set). */

@@ -54,6 +54,18 @@ int gd_transport_open(gd_transport* t, const char* url, int sigfd, gd_counters* 
   return 0;
 }
 
+int gd_transport_start(gd_transport* t, const char* url, gd_counters* k,
+                       const gd_handlers* h, void* user, char* err, size_t errsz) {
+  int sigfd = gd_signals_install();
+  if (sigfd < 0) {
+    snprintf(err, errsz, "cannot install the signal handlers: %s", strerror(errno));
+    return GRIND_EIO;
+  }
+  int rc = gd_transport_open(t, url, sigfd, k, h, err, errsz);
+  t->h.user = user;
+  return rc;
+}
+
 void gd_transport_close(gd_transport* t) {
   if (t->lcm) lcm_destroy(t->lcm);
   t->lcm = NULL;

@@ -208,13 +208,10 @@ int main(int argc, char** argv) {
   }
   d.resume_req = -1;
   d.rt = !strcmp(d.opt.mode, "realtime");
-  int sigfd = gd_signals_install();
-  if (sigfd < 0 || gd_transport_open(&d.t, d.opt.url, sigfd, &d.k, &dyn_handlers, err,
-                                     sizeof err) < 0) {
-    fprintf(stderr, NAME ": error: %s\n", sigfd < 0 ? "cannot install the signal handlers" : err);
+  if (gd_transport_start(&d.t, d.opt.url, &d.k, &dyn_handlers, &d, err, sizeof err) < 0) {
+    fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }
-  d.t.h.user = &d;
   d.status_period = 1.0 / d.opt.status_hz;
   d.next_status = gd_mono_s();
   d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_READY;

@@ -219,13 +219,10 @@ int main(int argc, char** argv) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
-  int sigfd = gd_signals_install();
-  if (sigfd < 0 || gd_transport_open(&d.t, d.opt.url, sigfd, &d.k, &proc_handlers, err,
-                                     sizeof err) < 0) {
-    fprintf(stderr, NAME ": error: %s\n", sigfd < 0 ? "cannot install the signal handlers" : err);
+  if (gd_transport_start(&d.t, d.opt.url, &d.k, &proc_handlers, &d, err, sizeof err) < 0) {
+    fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }
-  d.t.h.user = &d;
   d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_READY;
   gd_notify("READY=1");
   static gd_rt rt;

@@ -9,10 +9,11 @@
 
 #include <errno.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "internal.h"
 
 #define GRIND_EFFECT(n) extern const grind_effect_desc grind_effect_desc_##n;
 #include "effects_list.h"
@@ -48,13 +49,6 @@ const grind_effect_desc* grind_effect_find(const char* name) {
   return NULL;
 }
 
-static void errf(char* err, size_t errsz, const char* fmt, ...) {
-  if (!err || !errsz) return;
-  va_list ap;
-  va_start(ap, fmt);
-  vsnprintf(err, errsz, fmt, ap);
-  va_end(ap);
-}
 
 int grind_effect_params_si(const grind_effect_desc* d, const double* v, double* si, char* err,
                            size_t errsz) {
@@ -63,7 +57,7 @@ int grind_effect_params_si(const grind_effect_desc* d, const double* v, double* 
     int ok = isfinite(v[i]) && (q->lo_open ? v[i] > q->lo : v[i] >= q->lo) &&
              (q->hi_open ? v[i] < q->hi : v[i] <= q->hi);
     if (!ok) {
-      errf(err, errsz, "effects.%s.%s = %.17g is out of range: allowed is a number %s %g and "
+      grind_fail(err, errsz, 0, "effects.%s.%s = %.17g is out of range: allowed is a number %s %g and "
            "%s %g (%s)", d->name, q->key, v[i], q->lo_open ? ">" : ">=", q->lo,
            q->hi_open ? "<" : "<=", q->hi, q->unit);
       return GRIND_EINVAL;
@@ -91,7 +85,7 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
   while (*p == ' ' || *p == '\t') p++;
   size_t len = strcspn(p, " \t");
   if (len == 0 || len >= sizeof name) {
-    errf(err, errsz, "effect = '%.60s': expected NAME KEY=VALUE ...", text);
+    grind_fail(err, errsz, 0, "effect = '%.60s': expected NAME KEY=VALUE ...", text);
     return GRIND_EINVAL;
   }
   memcpy(name, p, len);
@@ -100,7 +94,7 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
   const grind_effect_desc* d = grind_effect_find(name);
   if (!d) {
     list_names(NULL, names, sizeof names);
-    errf(err, errsz, "effect '%s' is not known; this library has: %s", name, names);
+    grind_fail(err, errsz, 0, "effect '%s' is not known; this library has: %s", name, names);
     return GRIND_EINVAL;
   }
   double v[GRIND_EFFECT_MAX_PARAMS];
@@ -114,7 +108,7 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
       if (strlen(d->params[i].key) == kl && !strncmp(p, d->params[i].key, kl)) k = i;
     if (k < 0 || p[kl] != '=') {
       list_names(d, names, sizeof names);
-      errf(err, errsz, "effect %s: '%.*s' is not one of its keys (KEY=VALUE): %s", name,
+      grind_fail(err, errsz, 0, "effect %s: '%.*s' is not one of its keys (KEY=VALUE): %s", name,
            (int)(kl < 60 ? kl : 60), p, names);
       return GRIND_EINVAL;
     }
@@ -123,7 +117,7 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
     errno = 0;
     double x = strtod(num, &end);
     if (end == num || (*end && *end != ' ' && *end != '\t')) {
-      errf(err, errsz, "effects.%s.%s = '%.40s': expected a number", name, d->params[k].key, num);
+      grind_fail(err, errsz, 0, "effects.%s.%s = '%.40s': expected a number", name, d->params[k].key, num);
       return GRIND_EINVAL;
     }
     v[k] = x;

@@ -8,22 +8,16 @@
 #include "grind/loop.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
-static void errf(char* err, size_t errsz, const char* fmt, ...) {
-  if (!err || !errsz) return;
-  va_list ap;
-  va_start(ap, fmt);
-  vsnprintf(err, errsz, fmt, ap);
-  va_end(ap);
-}
+#include "internal.h"
+
 
 int grind_loop_model_init(grind_loop_model* lm, const grind_model* m, grind_dyn* dyn,
                           char* err, size_t errsz) {
   if (!lm || !m) {
-    errf(err, errsz, "grind_loop_model_init: NULL loop or model");
+    grind_fail(err, errsz, 0, "grind_loop_model_init: NULL loop or model");
     return GRIND_EINVAL;
   }
   memset(lm, 0, sizeof *lm);
@@ -37,25 +31,25 @@ int grind_loop_model_init(grind_loop_model* lm, const grind_model* m, grind_dyn*
 int grind_loop_add_effect(grind_loop_model* lm, const grind_effect_desc* d, const double* si,
                           char* err, size_t errsz) {
   if (!d || (d->nparams > 0 && !si) || d->nparams < 0 || d->nparams > GRIND_EFFECT_MAX_PARAMS) {
-    errf(err, errsz, "effect %s: no descriptor, or more than %d parameters",
+    grind_fail(err, errsz, 0, "effect %s: no descriptor, or more than %d parameters",
          d && d->name ? d->name : "?", GRIND_EFFECT_MAX_PARAMS);
     return GRIND_EINVAL;
   }
   if (lm->neffects >= GRIND_LOOP_MAX_EFFECTS) {
-    errf(err, errsz, "effect %s: the loop has room for %d effects, all taken", d->name,
+    grind_fail(err, errsz, 0, "effect %s: the loop has room for %d effects, all taken", d->name,
          GRIND_LOOP_MAX_EFFECTS);
     return GRIND_ERANGE;
   }
   int nd = (int)((d->state_bytes + sizeof(double) - 1) / sizeof(double));
   if (lm->state_doubles + nd > GRIND_LOOP_STATE_DOUBLES) {
-    errf(err, errsz, "effect %s: its state (%zu bytes) does not fit the loop's room for "
+    grind_fail(err, errsz, 0, "effect %s: its state (%zu bytes) does not fit the loop's room for "
          "effect states (%d of %d doubles taken)", d->name, d->state_bytes,
          lm->state_doubles, GRIND_LOOP_STATE_DOUBLES);
     return GRIND_ERANGE;
   }
   for (int i = 0; i < d->nparams; i++)
     if (!isfinite(si[i])) {
-      errf(err, errsz, "effects.%s.%s: not finite", d->name, d->params[i].key);
+      grind_fail(err, errsz, 0, "effects.%s.%s: not finite", d->name, d->params[i].key);
       return GRIND_EINVAL;
     }
   if (d->check) {
