@@ -243,7 +243,7 @@ def rt_programme(seconds: float, period_us: int):
     fewest infeed levels that make at least `seconds` of periods (a deeper stroke has a
     few more steps: the programme is counted as the daemons will run it); with its
     expected figures."""
-    from grindtools import cosim, plan
+    from grindtools import plan as planmod
     from grindtools.config import to_si
     dt = to_si(load_cfg(REFERENCE))["dt_s"]
     nsub = max(1, int(math.floor(period_us * 1e-6 / dt + 0.5)))   # as the daemons round
@@ -251,7 +251,7 @@ def rt_programme(seconds: float, period_us: int):
 
     def plan(passes: int):
         cfg = load_cfg(REFERENCE + [("programme.passes", passes)])
-        steps = [job[2] for job in plan.make(cfg)[1]["jobs"]]
+        steps = [job[2] for job in planmod.make(cfg)[1]["jobs"]]
         # a period does not cross a stroke's end
         return cfg, sum(steps), sum(math.ceil(n / nsub) for n in steps)
 

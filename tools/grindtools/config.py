@@ -144,7 +144,8 @@ def schema() -> dict[str, dict[str, Key]]:
         for e in native.effects():
             keys = {"enabled": BOOL}
             for q in e.params:
-                keys[q.key] = Key(float, q.ok, q.allowed())
+                ok = (lambda name, key: lambda v: native.effect_key_ok(name, key, v))(e.name, q.key)
+                keys[q.key] = Key(float, ok, q.allowed())
             full[f"effects.{e.name}"] = keys
         _SCHEMA = full
     return _SCHEMA

@@ -8,7 +8,6 @@ here fails loudly instead of corrupting memory.
 from __future__ import annotations
 
 import ctypes as C
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -322,10 +321,6 @@ class ParamInfo:
         return (f"a number {'>' if self.lo_open else '>='} {self.lo:g} and "
                 f"{'<' if self.hi_open else '<='} {self.hi:g} ({self.unit})")
 
-    def ok(self, v: float) -> bool:
-        return (math.isfinite(v) and (v > self.lo if self.lo_open else v >= self.lo)
-                and (v < self.hi if self.hi_open else v <= self.hi))
-
 
 @dataclass(frozen=True)
 class EffectInfo:
@@ -370,6 +365,14 @@ def effects() -> list[EffectInfo]:
                                   int(d.state_bytes)))
         _EFFECTS = out
     return _EFFECTS
+
+
+def effect_key_ok(name: str, key: str, value: float) -> bool:
+    """Whether the library allows value for one key of an effect (the others at their
+    defaults): the range rule is the descriptor's, applied in C (grind_effect_params_si)."""
+    e = next(e for e in effects() if e.name == name)
+    values = [value if q.key == key else q.default for q in e.params]
+    return effect_check(name, values) is None
 
 
 def effect_check(name: str, key_values: list[float]) -> str | None:
