@@ -33,11 +33,12 @@ typedef struct options {
 /* The record file: GRIND_REC_NCOLS doubles a row, one row per step from step 0. */
 typedef struct recorder {
   FILE* f;
+  int failed;                   /* a row was not written (disk full): said at close */
 } recorder;
 int rec_open(recorder* r, const char* path, char* err, size_t errsz);
 void rec_row(recorder* r, const double* row);
 int rec_truncate(recorder* r, int64_t rows, char* err, size_t errsz);
-int rec_close(recorder* r);
+int rec_close(recorder* r);   /* GRIND_EIO if any row or the close failed */
 
 /* The loop's changing state at one step: loop data and structure, the source's state, the
  * segment count. */

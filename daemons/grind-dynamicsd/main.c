@@ -167,7 +167,11 @@ static int finish(dynd* d, int rc, gd_rt* rt) {
                                  (int64_t)d->config_hash, 0};
   gd_send_control(&d->t, &stop);
   gd_notify("STOPPING=1");
-  if (rec_close(&d->rec) != 0 && rc == 0) rc = 1;
+  if (rec_close(&d->rec) != 0) {
+    snprintf(d->message, sizeof d->message, "the record %s is incomplete: a write failed "
+             "(disk full?)", d->opt.record);
+    if (rc == 0) rc = 1;
+  }
   gd_send_status(&d->t, NAME, d->state_code, d->step - 1, d->message);
   char rt_json[700] = "";
   if (d->rt) gd_rt_json(rt, rt_json, sizeof rt_json); /* sorts: after the STOP went out */

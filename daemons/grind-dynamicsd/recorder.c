@@ -12,6 +12,7 @@
 
 int rec_open(recorder* r, const char* path, char* err, size_t errsz) {
   r->f = NULL;
+  r->failed = 0;
   if (!path) return 0;
   if (!(r->f = fopen(path, "wb"))) {
     snprintf(err, errsz, "cannot write %s: %s", path, strerror(errno));
@@ -22,7 +23,7 @@ int rec_open(recorder* r, const char* path, char* err, size_t errsz) {
 }
 
 void rec_row(recorder* r, const double* row) {
-  if (r->f) fwrite(row, sizeof(double) * GRIND_REC_NCOLS, 1, r->f);
+  if (r->f && fwrite(row, sizeof(double) * GRIND_REC_NCOLS, 1, r->f) != 1) r->failed = 1;
 }
 
 int rec_truncate(recorder* r, int64_t rows, char* err, size_t errsz) {
@@ -36,7 +37,7 @@ int rec_truncate(recorder* r, int64_t rows, char* err, size_t errsz) {
 }
 
 int rec_close(recorder* r) {
-  int rc = r->f && fclose(r->f) != 0 ? GRIND_EIO : GRIND_OK;
+  int rc = r->f && (fclose(r->f) != 0 || r->failed) ? GRIND_EIO : GRIND_OK;
   r->f = NULL;
   return rc;
 }

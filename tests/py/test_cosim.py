@@ -121,11 +121,13 @@ TABLE_SCRIPT = textwrap.dedent("""
     poses = [f"pose = {p.x_m.hex()} {(y0 + vstep * k).hex()} {p.z_m.hex()} "
              f"{p.omega_rad_per_s.hex()}" for k in range(n)]
     keep = [ln for ln in text.splitlines() if not ln.startswith("pass =")]
+    every = args["every"]
     table = "\\n".join(keep + [f"source.datum_z_m = {p.z_m.hex()}",
-                               "checkpoint.every_steps = 500"] + poses) + "\\n"
+                               f"checkpoint.every_steps = {every}"] + poses) + "\\n"
     assert "pass =" not in table
     facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=120,
-                      conf_text=table)
+                      conf_text=table, restart_after=args["restart_after"],
+                      restart_delay_s=0.05)
     ref, got = offline.records[:, :16], facts["records"]
     same = got.shape == ref.shape and bool(np.array_equal(got.view(np.uint64), ref.view(np.uint64)))
     h, h0 = facts["heights"], offline.heights_m
@@ -143,7 +145,8 @@ def test_a_table_of_poses_drives_both_daemons_without_the_programme(tmp_path):
             "effects.unbalance.eccentricity_um": 80.0, "workpiece.length_mm": 16.0,
             "workpiece.width_mm": 57.0, "programme.infeed_mm": 0.01,
             "machine.file": str(_machine(tmp_path))}
-    arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD)})
+    arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
+                      "every": 500, "restart_after": ""})
     out = run_json_script([sys.executable, "-c", TABLE_SCRIPT, arg], 280)
     assert out["same"] and out["same_surface"], out
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
@@ -152,6 +155,24 @@ def test_a_table_of_poses_drives_both_daemons_without_the_programme(tmp_path):
     assert p["checkpoints_written"] == 1 + (out["steps"] - 1) // 500, p
     assert out["ckpts"] == ["stroke-0000-step-%012d.ckpt" % (500 * ((out["steps"] - 1) // 500)),
                             "stroke-0000.ckpt"], out["ckpts"]
+
+
+def test_restart_from_a_checkpoint_inside_a_segment_ends_as_offline(tmp_path):
+    # A source without strokes (the table: one segment) checkpoints every 1000 steps.  The
+    # process daemon is SIGKILLed just after its checkpoint of step 2000 and restarted with
+    # --resume: it loads the newest one (inside the segment: no rebase), the dynamics
+    # daemon rolls back to its snapshot of that step, and the run ends as ./grind sim.
+    over = {"effects.servo.enabled": True, "effects.thermal.enabled": True,
+            "workpiece.length_mm": 60.0, "workpiece.width_mm": 57.0,
+            "programme.infeed_mm": 0.01, "machine.file": str(_machine(tmp_path))}
+    arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
+                      "every": 1000, "restart_after": "stroke-0000-step-%012d.ckpt" % 2000})
+    out = run_json_script([sys.executable, "-c", TABLE_SCRIPT, arg], 280)
+    assert out["same"] and out["same_surface"], out
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert d["rollbacks"] == 1 and d["steps_redone"] > 0, d
+    assert p["resumed_step"] >= 2000 and p["resumed_step"] % 1000 == 0, p
+    assert "-step-" in p["resumed_from"], p
 
 
 def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):

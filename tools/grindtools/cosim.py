@@ -145,13 +145,15 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int = 5, restart_in_stroke: int = -1,
            restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
-           checkpoints: bool = True) -> int:
+           checkpoints: bool = True, restart_after: str = "") -> int:
     """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
     In real-time mode (mode="realtime") both daemons get --mode realtime --period-us N;
     kill names a daemon to SIGKILL kill_after_s seconds after the start (a test of the
     peer-loss policy).  restart_in_stroke = N >= 0: once the process daemon's checkpoint
     of stroke N is on disk and restart_delay_s more have passed (so it dies mid-stroke),
-    it is SIGKILLed and a new one started with --resume (a test of the checkpoints).
+    it is SIGKILLed and a new one started with --resume (a test of the checkpoints);
+    restart_after = a checkpoint's file name does the same after that file (e.g. one
+    written every checkpoint.every_steps steps inside a segment).
     stall = (at_s, for_s): at_s seconds after the process daemon's first checkpoint (its
     first axis state) it is stopped (SIGSTOP) for for_s seconds (a test of the hold
     policy: a stalled peer)."""
@@ -189,7 +191,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
                  "--status-out", str(work / "dynamicsd.json"), *rt,
-                 *(["--await-resume-s", "10"] if rt and restart_in_stroke >= 0 else [])], stdout=do,
+                 *(["--await-resume-s", "10"] if rt and (restart_in_stroke >= 0 or restart_after)
+                   else [])], stdout=do,
                 stderr=subprocess.STDOUT, env=env)
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
@@ -206,8 +209,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             procs["grind-processd"].send_signal(signal.SIGCONT)
             report["stalled"] = {"daemon": "grind-processd", "after_first_checkpoint_s": t_stop - t_ck,
                                  "for_s": time.monotonic() - t_stop}
-        if restart_in_stroke >= 0:
-            ck = ckdir / f"stroke-{restart_in_stroke:04d}.ckpt"
+        if restart_in_stroke >= 0 or restart_after:
+            ck = ckdir / (restart_after or f"stroke-{restart_in_stroke:04d}.ckpt")
             while not ck.exists() and dyn.poll() is None and time.monotonic() - t0 < timeout_s:
                 time.sleep(0.005)
             time.sleep(restart_delay_s)
@@ -256,7 +259,7 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
-        checkpoints: bool = True, conf_text: str | None = None) -> dict:
+        checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "") -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
@@ -282,7 +285,7 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             "--build", str(build), "--timeout-s", str(timeout_s), "--fuzz", str(fuzz),
             "--mode", mode, "--period-us", str(int(period_us)), "--kill", kill,
             "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods)),
-            "--restart-in-stroke", str(int(restart_in_stroke)),
+            "--restart-in-stroke", str(int(restart_in_stroke)), "--restart-after", restart_after,
             "--restart-delay-s", str(restart_delay_s),
             *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
             *([] if checkpoints else ["--no-checkpoints"])]
@@ -454,12 +457,13 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--hold-periods", type=int, default=5)
     ap.add_argument("--restart-in-stroke", type=int, default=-1)
     ap.add_argument("--restart-delay-s", type=float, default=0.3)
+    ap.add_argument("--restart-after", default="")
     ap.add_argument("--stall", type=float, nargs=2, default=None)
     ap.add_argument("--no-checkpoints", action="store_true")
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
-                  tuple(a.stall) if a.stall else None, not a.no_checkpoints)
+                  tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after)
 
 
 if __name__ == "__main__":
