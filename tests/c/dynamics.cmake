@@ -31,31 +31,20 @@ target_include_directories(test_linalg PRIVATE ${PROJECT_SOURCE_DIR}/libgrind/sr
 target_compile_options(test_linalg PRIVATE -Werror)
 add_test(NAME dyn_linalg COMMAND test_linalg)
 
-# The loop's snapshot (grind_loop_save/restore) with a stateful effect: resumes bit for bit.
-add_executable(test_loop_snapshot ${CMAKE_CURRENT_LIST_DIR}/test_loop_snapshot.c)
-target_link_libraries(test_loop_snapshot PRIVATE grind::grind)
-target_compile_options(test_loop_snapshot PRIVATE -Werror)
-target_compile_definitions(test_loop_snapshot PRIVATE _DEFAULT_SOURCE)
-add_test(NAME loop_snapshot COMMAND test_loop_snapshot)
-
-# The feed-drive effect (grind_effect_servo) against its continuous model's closed forms.
-add_executable(test_servo ${CMAKE_CURRENT_LIST_DIR}/test_servo.c)
-target_link_libraries(test_servo PRIVATE grind::grind)
-target_compile_options(test_servo PRIVATE -Werror)
-target_compile_definitions(test_servo PRIVATE _DEFAULT_SOURCE)
-add_test(NAME loop_servo COMMAND test_servo)
-
+# The closed loop's tests (grind/loop.h, effect.h, source.h): ctest NAME, source STEM.c.
+function(grind_loop_test name stem)
+  add_executable(${stem} ${CMAKE_CURRENT_FUNCTION_LIST_DIR}/${stem}.c)
+  target_link_libraries(${stem} PRIVATE grind::grind)
+  target_compile_options(${stem} PRIVATE -Werror)
+  target_compile_definitions(${stem} PRIVATE _DEFAULT_SOURCE)
+  add_test(NAME ${name} COMMAND ${stem})
+endfunction()
+# The loop's snapshot (grind_loop_save/restore) with stateful effects: resumes bit for bit.
+grind_loop_test(loop_snapshot test_loop_snapshot)
+# The feed-drive effect (effects/servo.c) against its continuous model's closed forms.
+grind_loop_test(loop_servo test_servo)
 # The effect registry and interface: listing, ranges, a full table, the step's load,
 # thermal growth against its closed form.
-add_executable(test_effects ${CMAKE_CURRENT_LIST_DIR}/test_effects.c)
-target_link_libraries(test_effects PRIVATE grind::grind)
-target_compile_options(test_effects PRIVATE -Werror)
-target_compile_definitions(test_effects PRIVATE _DEFAULT_SOURCE)
-add_test(NAME loop_effects COMMAND test_effects)
-
+grind_loop_test(loop_effects test_effects)
 # Setpoint sources: the programme's poses, times, segments and paths bit for bit.
-add_executable(test_source ${CMAKE_CURRENT_LIST_DIR}/test_source.c)
-target_link_libraries(test_source PRIVATE grind::grind)
-target_compile_options(test_source PRIVATE -Werror)
-target_compile_definitions(test_source PRIVATE _DEFAULT_SOURCE)
-add_test(NAME loop_source COMMAND test_source)
+grind_loop_test(loop_source test_source)
