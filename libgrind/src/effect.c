@@ -55,7 +55,12 @@ int grind_effect_params_si(const grind_effect_desc* d, const double* v, double* 
   for (int i = 0; i < d->nparams; i++) {
     const grind_effect_param* q = &d->params[i];
     int ok = isfinite(v[i]) && (q->lo_open ? v[i] > q->lo : v[i] >= q->lo) &&
-             (q->hi_open ? v[i] < q->hi : v[i] <= q->hi);
+             (q->hi_open ? v[i] < q->hi : v[i] <= q->hi) && (!q->choices || v[i] == floor(v[i]));
+    if (!ok && q->choices) {
+      grind_fail(err, errsz, 0, "effects.%s.%s = %.17g: allowed is one of %s (0 to %g)",
+                 d->name, q->key, v[i], q->choices, q->hi);
+      return GRIND_EINVAL;
+    }
     if (!ok) {
       grind_fail(err, errsz, 0, "effects.%s.%s = %.17g is out of range: allowed is a number %s %g and "
            "%s %g (%s)", d->name, q->key, v[i], q->lo_open ? ">" : ">=", q->lo,
@@ -116,6 +121,19 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
     char* end;
     errno = 0;
     double x = strtod(num, &end);
+    if (end == num && d->params[k].choices) { /* a choice by its name */
+      size_t nl = strcspn(num, " \t");
+      const char* c = d->params[k].choices;
+      for (int i = 0; *c; i++) {
+        size_t cl = strcspn(c, "|");
+        if (cl == nl && !strncmp(c, num, nl)) {
+          x = i;
+          end = (char*)num + nl;
+          break;
+        }
+        c += cl + (c[cl] == '|');
+      }
+    }
     if (end == num || (*end && *end != ' ' && *end != '\t')) {
       grind_fail(err, errsz, 0, "effects.%s.%s = '%.40s': expected a number", name, d->params[k].key, num);
       return GRIND_EINVAL;

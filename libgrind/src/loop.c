@@ -101,15 +101,16 @@ int grind_loop_restore(const grind_loop_model* lm, grind_loop_data* ld, const vo
   return GRIND_OK;
 }
 
-static grind_effect_ctx context(const grind_loop_model* lm, const grind_loop_data* ld) {
-  grind_effect_ctx c = {lm->model, ld->step, ld->t_s, ld->wheel_angle_rad, &ld->cmd};
+static grind_effect_ctx context(const grind_loop_model* lm, const grind_loop_data* ld,
+                                const grind_pose* seen) {
+  grind_effect_ctx c = {lm->model, ld->step, ld->t_s, ld->wheel_angle_rad, &ld->cmd, seen};
   return c;
 }
 
 void grind_loop_begin(const grind_loop_model* lm, grind_loop_data* ld, const grind_pose* cmd,
                       grind_seen* seen) {
   ld->cmd = *cmd;
-  grind_effect_ctx ctx = context(lm, ld);
+  grind_effect_ctx ctx = context(lm, ld, &seen->pose);
   seen->pose = *cmd;
   seen->compliance_m_per_N = 0;
   ld->u_effects[0] = ld->u_effects[1] = 0;
@@ -144,7 +145,7 @@ void grind_loop_begin(const grind_loop_model* lm, grind_loop_data* ld, const gri
 int grind_loop_end(const grind_loop_model* lm, grind_loop_data* ld, const grind_output* raw) {
   const double dt = lm->model->cfg.dt_s;
   if (lm->neffects) {
-    grind_effect_ctx ctx = context(lm, ld);
+    grind_effect_ctx ctx = context(lm, ld, &ld->out.pose);
     grind_load load = {raw, &ld->out.pose, raw->torque_Nm * ld->out.pose.omega_rad_per_s,
                        raw->mrr_m3_per_s * dt, dt};
     for (int i = 0; i < lm->neffects; i++) {

@@ -12,6 +12,11 @@
  * load:      the after hook receives the step's load: power = torque x the wheel speed
  *            the process saw, removed volume = MRR dt; a sees hook's wheel speed is the
  *            one the wheel turns by (a toy droop written here, outside the library).
+ * wear:      removing V wears dR = V / (G 2 pi R b): the process sees the wheel dR higher.
+ * droop:     under a constant torque T the wheel speed follows Omega0 - d T (1 - e^{-t/tau}),
+ *            tau = J d; the unbalance force is M e Omega^2 at that actual speed.
+ * compliance: the series compliance the process sees at y is shape(s) / k, s = (y - L/2) /
+ *            (L/2) clamped to [-1, 1]: 1 - s^2 (middle) or s^2 (ends); a choice key by name.
  * thermal:   under a constant power P the growth follows the closed form
  *            delta(t) = g P (1 - exp(-t / tau)) and the process sees the wheel delta lower;
  *            delta -> g P.
@@ -36,7 +41,7 @@ static void toy_after(const double* p, void* st, const grind_effect_ctx* c, cons
   t->removed_m3 = l->removed_m3;
   t->omega_seen = l->seen->omega_rad_per_s;
 }
-static const grind_effect_param toy_params[] = {{"factor", "1", 1, 0, 2, 1, 0, 0.9, "speed factor"}};
+static const grind_effect_param toy_params[] = {{"factor", "1", 1, 0, 2, 1, 0, 0.9, "speed factor", NULL}};
 static const grind_effect_desc toy = {.name = "toy", .summary = "test", .order = 99,
                                       .nparams = 1, .params = toy_params,
                                       .state_bytes = sizeof(toy_state), .sees = toy_sees,
@@ -45,7 +50,8 @@ static const grind_effect_desc toy = {.name = "toy", .summary = "test", .order =
 static void test_registry(void) {
   int n = grind_effect_count();
   CHECK(n >= 4);
-  const char* expect[] = {"servo", "runout", "thermal", "unbalance"};
+  const char* expect[] = {"servo", "runout", "thermal", "unbalance", "wear", "droop",
+                          "compliance"};
   for (size_t i = 0; i < sizeof expect / sizeof expect[0]; i++) CHECK(grind_effect_find(expect[i]) != NULL);
   CHECK(grind_effect_find("no-such-effect") == NULL);
   for (int i = 0; i < n; i++) {
@@ -186,6 +192,93 @@ static void test_thermal(void) {
   CHECK(ld.effect_state[lm.effects[0].state_offset] == 0);
 }
 
+/* One effect from the registry at key values, in a fresh rigid loop. */
+static void one_effect(grind_loop_model* lm, grind_loop_data* ld, const char* name,
+                       const double* keys) {
+  char err[256] = "";
+  CHECK_EQ_INT(grind_loop_model_init(lm, &m, NULL, err, sizeof err), GRIND_OK);
+  const grind_effect_desc* d = grind_effect_find(name);
+  CHECK(d != NULL);
+  double si[GRIND_EFFECT_MAX_PARAMS];
+  CHECK_EQ_INT(grind_effect_params_si(d, keys, si, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_add_effect(lm, d, si, err, sizeof err), GRIND_OK);
+  grind_loop_reset(lm, ld);
+}
+
+static void test_wear(void) {
+  grind_loop_model lm;
+  grind_loop_data ld;
+  const double G = 40.0, q = 3.3e-7, dt = m.cfg.dt_s; /* m^3/s removed */
+  one_effect(&lm, &ld, "wear", &G);
+  const double R = m.cfg.wheel_diameter_m / 2, b = m.cfg.wheel_width_m;
+  double worst = 0;
+  for (int k = 0; k < 5000; k++) {
+    grind_seen s = split_step(&lm, &ld, 138.0, 0, q);
+    double dR = (double)k * q * dt / (G * 2 * M_PI * R * b);
+    double e = fabs((s.pose.z_m - -1e-5) - dR);
+    if (e > worst) worst = e;
+  }
+  CHECK(worst < 1e-12 * 5000 * q * dt / (G * 2 * M_PI * R * b));
+}
+
+static void test_droop(void) {
+  grind_loop_model lm;
+  grind_loop_data ld;
+  const double keys[2] = {3.0, 0.02};                    /* rpm per N m, kg m^2 */
+  const double d = 3.0 * 2 * M_PI / 60, tau = 0.02 * d, w0 = 138.4, T = 16.0, dt = m.cfg.dt_s;
+  one_effect(&lm, &ld, "droop", keys);
+  const int64_t n = (int64_t)(10 * tau / dt);
+  double worst = 0;
+  grind_seen s;
+  for (int64_t k = 0; k < n; k++) {
+    s = split_step(&lm, &ld, w0, T, 0);
+    double want = w0 - d * T * -expm1(-(double)k * dt / tau);
+    double e = fabs(s.pose.omega_rad_per_s - want);
+    if (e > worst) worst = e;
+  }
+  CHECK(worst < 1e-12 * w0);
+  CHECK_CLOSE(s.pose.omega_rad_per_s, w0 - d * T, 1e-4);  /* settled: e^-10 left */
+  /* the unbalance after the droop spins at the actual speed */
+  char err[256];
+  const grind_effect_desc* ub = grind_effect_find("unbalance");
+  double ub_si[3];
+  const double ub_keys[3] = {80, 14, 0};
+  CHECK_EQ_INT(grind_effect_params_si(ub, ub_keys, ub_si, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_loop_add_effect(&lm, ub, ub_si, err, sizeof err), GRIND_OK);
+  grind_pose cmd = {0, 0.01, -1e-5, w0};
+  grind_loop_begin(&lm, &ld, &cmd, &s);
+  double f = hypot(ld.u_effects[0], ld.u_effects[1]), w = s.pose.omega_rad_per_s;
+  CHECK(w < w0 - 0.99 * d * T);
+  CHECK_CLOSE(f, 14 * 80e-6 * w * w, 1e-12);
+}
+
+static void test_compliance(void) {
+  const double L = m.cfg.workpiece_length_m, k = 25e6;
+  for (int prof = 0; prof < 2; prof++) {
+    grind_loop_model lm;
+    grind_loop_data ld;
+    const double keys[2] = {25.0, prof};
+    one_effect(&lm, &ld, "compliance", keys);
+    const double ys[] = {-0.3 * L, 0, 0.2 * L, 0.5 * L, 0.9 * L, L, 1.4 * L};
+    for (size_t i = 0; i < sizeof ys / sizeof ys[0]; i++) {
+      grind_pose cmd = {0, ys[i], -1e-5, 138.0};
+      grind_seen s;
+      grind_loop_begin(&lm, &ld, &cmd, &s);
+      double u = (ys[i] - L / 2) / (L / 2);
+      u = u > 1 ? 1 : u < -1 ? -1 : u;
+      double want = (prof ? u * u : 1 - u * u) / k;
+      CHECK_NEAR(s.compliance_m_per_N, want, 1e-15 / k);
+    }
+  }
+  const grind_effect_desc* d = NULL;
+  double si[GRIND_EFFECT_MAX_PARAMS];
+  char err[256] = "";
+  CHECK_EQ_INT(grind_effect_parse("compliance profile=ends", &d, si, err, sizeof err), GRIND_OK);
+  CHECK(si[1] == 1 && si[0] == 30e6);
+  CHECK_EQ_INT(grind_effect_parse("compliance profile=0x1.8p+0", &d, si, err, sizeof err), GRIND_EINVAL);
+  CHECK(strstr(err, "middle|ends") != NULL);
+}
+
 int main(void) {
   cut_case kc = {0.01, 5, 1322};
   grind_config c;
@@ -200,5 +293,8 @@ int main(void) {
   test_table();
   test_load();
   test_thermal();
+  test_wear();
+  test_droop();
+  test_compliance();
   return check_status();
 }

@@ -50,11 +50,13 @@ def test_grind_effects_prints_a_config_with_every_effect(tmp_path):
     for e in native.effects():
         sec = doc["effects"][e.name]
         assert sec["enabled"] is False
-        assert [sec[q.key] for q in e.params] == [q.default for q in e.params]
+        assert [sec[q.key] for q in e.params] == [q.choices[int(q.default)] if q.choices
+                                                  else q.default for q in e.params]
     # the printed sections, enabled, are a valid configuration as they stand
     for name in names:
         doc["effects"][name]["enabled"] = True
-    lines = ["[effects.%s]\n" % n + "".join(f"{k} = {str(v).lower()}\n"
+    toml = lambda v: f'"{v}"' if isinstance(v, str) else str(v).lower()
+    lines = ["[effects.%s]\n" % n + "".join(f"{k} = {toml(v)}\n"
                                             for k, v in doc["effects"][n].items()) for n in names]
     p = _write(tmp_path, "\n".join(lines))
     from grindtools import config
@@ -99,3 +101,44 @@ def test_thermal_growth_reaches_its_fixed_point_with_eq13():
     late = (y > 0.080) & (y < 0.110)        # > 60 time constants after entry, arc inside
     assert late.sum() > 1000
     assert float(np.mean(fn_rec[late])) == pytest.approx(fn, rel=0.01)
+
+
+@pytest.mark.parametrize("profile", ["middle", "ends"])
+def test_compliance_along_the_table_follows_its_fixed_point(profile):
+    """A rigid machine, the contact stiffness k_c and a fixture compliance c(y) = shape(y)/k
+    in series: at table position y the steady force is the fixed point of
+    Fn = eq13(a - Fn (1/k_c + c(y))) (solved here by bisection, independently of the
+    library): within 1 % in the middle and 20 % from an end of a long workpiece (400 mm, so
+    that c(y) changes little over one contact length: the fixed point is quasi-static),
+    and the two places differ as the profile says."""
+    a, vw, rpm, kc, k, L = 0.01, 5.0, 1322.0, 200.0, 20.0, 400.0   # mm, N/um
+    res = run_sim({"programme.infeed_mm": a, "programme.table_speed_m_per_min": vw,
+                   "wheel.speed_rpm": rpm, "force.contact_stiffness_N_per_um": kc,
+                   "workpiece.length_mm": L, "workpiece.width_mm": B_MM,
+                   "filter.enabled": False,
+                   "effects.compliance.enabled": True, "effects.compliance.k_N_per_um": k,
+                   "effects.compliance.profile": profile})
+    from grindtools import native
+    fn = res.records[:, native.REC_COLS.index("fn_raw_N")]
+    y = res.records[:, native.REC_COLS.index("y_m")] * 1e3
+
+    def fixed_point(y_mm: float) -> float:
+        u = min(1.0, max(-1.0, (y_mm - L / 2) / (L / 2)))
+        c_um_per_N = 1 / kc + (1 - u * u if profile == "middle" else u * u) / k
+        lo, hi = 0.0, eq13_fn(a, vw, rpm)
+        for _ in range(100):                     # Fn - eq13(a - Fn c) is increasing in Fn
+            mid = 0.5 * (lo + hi)
+            if mid - eq13_fn(max(a - mid * c_um_per_N * 1e-3, 0.0), vw, rpm) > 0:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
+
+    got = {}
+    for y0 in (L / 2, 0.2 * L):   # the middle, and 20 % from the entry end (arc inside)
+        sel = np.abs(y - y0) < 0.5
+        assert sel.sum() > 50
+        got[y0] = float(fn[sel].mean())
+        assert got[y0] == pytest.approx(fixed_point(y0), rel=0.01), (y0, got[y0], fixed_point(y0))
+    softer_in_middle = got[L / 2] < got[0.2 * L]
+    assert softer_in_middle == (profile == "middle")

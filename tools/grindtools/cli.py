@@ -174,7 +174,8 @@ def effects_toml() -> str:
     for e in native.effects():
         lines += [f"# {e.summary}", f"[effects.{e.name}]", "enabled = false"]
         for q in e.params:
-            lines.append(f"{q.key + ' = ' + repr(q.default):<32} # {q.help}; {q.allowed()}")
+            v = f'"{q.choices[int(q.default)]}"' if q.choices else repr(q.default)
+            lines.append(f"{q.key + ' = ' + v:<32} # {q.help}; {q.allowed()}")
         lines.append("")
     return "\n".join(lines)
 

@@ -145,7 +145,7 @@ def schema() -> dict[str, dict[str, Key]]:
             keys = {"enabled": BOOL}
             for q in e.params:
                 ok = (lambda name, key: lambda v: native.effect_key_ok(name, key, v))(e.name, q.key)
-                keys[q.key] = Key(float, ok, q.allowed())
+                keys[q.key] = Key(str if q.choices else float, ok, q.allowed())
             full[f"effects.{e.name}"] = keys
         _SCHEMA = full
     return _SCHEMA
@@ -154,8 +154,19 @@ def schema() -> dict[str, dict[str, Key]]:
 def effect_defaults() -> Config:
     """The effects' sections with the registry's defaults, every effect off."""
     from . import native
-    return {f"effects.{e.name}": {"enabled": False, **{q.key: float(q.default) for q in e.params}}
+    return {f"effects.{e.name}": {"enabled": False, **{q.key: default_of(q) for q in e.params}}
             for e in native.effects()}
+
+
+def default_of(q) -> Any:
+    """A parameter's default as the configuration writes it (a choice by its name)."""
+    return q.choices[int(q.default)] if q.choices else float(q.default)
+
+
+def effect_values(e, sec: dict[str, Any]) -> list[float]:
+    """An effect section's values as the library takes them (a choice as its index)."""
+    return [float(q.choices.index(sec[q.key])) if q.choices else float(sec[q.key])
+            for q in e.params]
 
 
 def effect_lines(cfg: Config) -> list[str]:
@@ -167,7 +178,8 @@ def effect_lines(cfg: Config) -> list[str]:
     for e in native.effects():
         sec = cfg[f"effects.{e.name}"]
         if sec["enabled"]:
-            out.append(" ".join([e.name] + [f"{q.key}={float(sec[q.key]).hex()}" for q in e.params]))
+            vals = effect_values(e, sec)
+            out.append(" ".join([e.name] + [f"{q.key}={v.hex()}" for q, v in zip(e.params, vals)]))
     return out
 
 
@@ -291,7 +303,7 @@ def check_consistency(cfg: Config) -> None:
     for e in native.effects():   # the effects' own cross-parameter rules, from the library
         sec = cfg[f"effects.{e.name}"]
         if sec["enabled"]:
-            msg = native.effect_check(e.name, [sec[q.key] for q in e.params])
+            msg = native.effect_check(e.name, effect_values(e, sec))
             if msg:
                 raise ConfigError(msg)
     s = cfg["surface"]

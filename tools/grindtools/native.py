@@ -292,7 +292,8 @@ def filter_tau_eq11(vw: float, dy: float, keep_hz: float, min_ratio: float) -> t
 class EffectParam(C.Structure):
     _fields_ = [("key", C.c_char_p), ("unit", C.c_char_p), ("to_si", C.c_double),
                 ("lo", C.c_double), ("hi", C.c_double), ("lo_open", C.c_int),
-                ("hi_open", C.c_int), ("dflt", C.c_double), ("help", C.c_char_p)]
+                ("hi_open", C.c_int), ("dflt", C.c_double), ("help", C.c_char_p),
+                ("choices", C.c_char_p)]
 
 
 class EffectDesc(C.Structure):
@@ -316,8 +317,11 @@ class ParamInfo:
     hi_open: bool
     default: float
     help: str
+    choices: tuple[str, ...] | None = None   # the key names one; the library takes its index
 
     def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
         return (f"a number {'>' if self.lo_open else '>='} {self.lo:g} and "
                 f"{'<' if self.hi_open else '<='} {self.hi:g} ({self.unit})")
 
@@ -359,7 +363,8 @@ def effects() -> list[EffectInfo]:
         for i in range(L.grind_effect_count()):
             d = L.grind_effect_at(i).contents
             ps = tuple(ParamInfo(q.key.decode(), q.unit.decode(), q.to_si, q.lo, q.hi,
-                                 bool(q.lo_open), bool(q.hi_open), q.dflt, q.help.decode())
+                                 bool(q.lo_open), bool(q.hi_open), q.dflt, q.help.decode(),
+                                 tuple(q.choices.decode().split("|")) if q.choices else None)
                        for q in (d.params[k] for k in range(d.nparams)))
             out.append(EffectInfo(d.name.decode(), d.summary.decode(), d.order, ps,
                                   int(d.state_bytes)))
@@ -371,7 +376,10 @@ def effect_key_ok(name: str, key: str, value: float) -> bool:
     """Whether the library allows value for one key of an effect (the others at their
     defaults): the range rule is the descriptor's, applied in C (grind_effect_params_si)."""
     e = next(e for e in effects() if e.name == name)
-    values = [value if q.key == key else q.default for q in e.params]
+    q = next(q for q in e.params if q.key == key)
+    if q.choices:
+        return value in q.choices
+    values = [value if p.key == key else p.default for p in e.params]
     return effect_check(name, values) is None
 
 

@@ -46,6 +46,8 @@ typedef struct grind_effect_param {
   int lo_open, hi_open;         /* 1: the bound itself is not allowed */
   double dflt;                  /* default (key unit) */
   const char* help;             /* one line */
+  const char* choices;          /* "a|b|...": the key names one of these, its value is the
+                                 * index (lo 0, hi n - 1, whole); NULL: a number */
 } grind_effect_param;
 
 /* What an effect sees of the step it takes part in. */
@@ -55,6 +57,9 @@ typedef struct grind_effect_ctx {
   double t_s;                   /* time at the start of the step */
   double wheel_angle_rad;       /* wheel angle at the start of the step */
   const grind_pose* cmd;        /* the commanded pose (setpoints) of the step */
+  const grind_pose* seen;       /* the pose the process sees, as far as the effects before
+                                 * this one made it (after the step: the one it cut at);
+                                 * its wheel speed is the actual one (spindle droop) */
 } grind_effect_ctx;
 
 /* What the process is to see at a step: the sees hooks change it in turn. */
@@ -103,7 +108,8 @@ GRIND_API int grind_effect_params_si(const grind_effect_desc* d, const double* k
 
 /* Parses an effect as the run configuration writes it, "NAME KEY=VALUE ...": the keys of
  * the effect's params in the keys' units (decimal or C99 hexadecimal floats, which arrive
- * bit for bit), any order, a missing one taking its default; checked and converted as
+ * bit for bit; a key with choices also takes a choice's name), any order, a missing one
+ * taking its default; checked and converted as
  * grind_effect_params_si does.  GRIND_EINVAL with a message naming the effect, the key
  * and what is allowed (unknown effect: the known ones; unknown key: the effect's keys). */
 GRIND_API int grind_effect_parse(const char* text, const grind_effect_desc** d, double* si,

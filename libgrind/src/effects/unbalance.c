@@ -4,6 +4,7 @@
  * A mass eccentricity e of a wheel of mass M spinning at omega is a rotating force
  * M e omega^2 on the spindle, at angle theta + phase in the Y-Z plane (theta the wheel
  * angle; Y component cos, Z component sin).  The paper grinds with 80, 160 and 240 um.
+ * omega is the wheel's actual speed (the one the process sees: lower under spindle droop).
  */
 #include <math.h>
 
@@ -21,7 +22,7 @@ static const grind_effect_param params[] = {
 };
 
 static void force(const double* p, void* st, const grind_effect_ctx* c, double u[2]) {
-  double w = c->cmd->omega_rad_per_s;
+  double w = c->seen->omega_rad_per_s;
   double f = p[MASS] * p[E] * w * w;
   double a = c->wheel_angle_rad + p[PHASE];
   u[0] += f * cos(a);
