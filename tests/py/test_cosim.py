@@ -45,15 +45,20 @@ direction_yz = [-0.2, 0.98]
 """
 
 # Two strokes (two infeed levels, alternating direction: rebase, both directions), a
-# compliant two-mode machine, servo feed drives, unbalance, run-out, thermal growth (an
-# effect that follows the step's load, which the dynamics daemon gets from the process
-# daemon's answer) and an initial waviness: every path.
+# compliant two-mode machine, every effect (servo feed drives, unbalance, run-out, and
+# thermal growth, wheel wear and spindle droop, which follow the step's load that the
+# dynamics daemon gets from the process daemon's answer, droop changing the wheel speed
+# the process sees; the fixture compliance along the table) and an initial waviness:
+# every path.
 OVERRIDES = {"effects.servo.enabled": True, "workpiece.length_mm": 16.0,
              "workpiece.width_mm": 57.0, "programme.passes": 2, "programme.infeed_mm": 0.01,
              "effects.unbalance.enabled": True, "effects.unbalance.eccentricity_um": 80.0,
              "effects.runout.enabled": True, "effects.runout.amplitude_um": 2.0,
              "effects.thermal.enabled": True, "effects.thermal.gain_um_per_kW": 1.0,
              "effects.thermal.tau_s": 0.05,
+             "effects.wear.enabled": True, "effects.wear.G_ratio": 5.0,
+             "effects.droop.enabled": True, "effects.droop.rpm_per_Nm": 3.0,
+             "effects.compliance.enabled": True, "effects.compliance.k_N_per_um": 40.0,
              "workpiece.initial_waviness_um": 1.0,
              "workpiece.initial_waviness_wavelength_mm": 4.0}
 
