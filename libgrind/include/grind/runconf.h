@@ -1,9 +1,10 @@
 /*
- * runconf.h -- the run configuration file of the co-simulation ("run.conf"): one parser,
- * for the daemons (C) and the tools (Python, through ctypes).
+ * runconf.h -- the run configuration ("run.conf"), the one description of a run: one
+ * parser, for the daemons (C) and the tools (Python, through ctypes).
  *
- * The Python front end writes it from the validated TOML (grindtools/cosim.py); both
- * daemons read it, and ./grind identify reads the one kept beside an LCM log.  Parsing
+ * The Python front end writes it from the validated TOML (grindtools/plan.py); ./grind
+ * sim hands it to the library in process, both daemons read it, and ./grind identify
+ * reads the one kept beside an LCM log.  Parsing
  * it in one place means a file means the same thing to each of them, and is refused by
  * each of them with the same message.
  *
