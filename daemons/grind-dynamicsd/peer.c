@@ -90,7 +90,6 @@ void dyn_safe_stop(dynd* d) {
   gd_axis_pack(&a, d->step, &d->sp, &seen, d->ld.wheel_angle_rad);
   a.seq = d->seq;
   a.segment_end = -1; /* the hold may come after the segment's last step */
-  if (a.segment_start > a.step) a.segment_start = a.step;
   a.flags = GRINDMSG_AXIS_STATE_T_FLAG_HOLD | GRINDMSG_AXIS_STATE_T_FLAG_RETRACT;
   gd_send_axis(&d->t, &a);
   if (d->state_code != GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP) d->safe_stops++;

@@ -7,7 +7,6 @@
  */
 #include "grind/effect.h"
 
-#include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -57,15 +56,15 @@ int grind_effect_params_si(const grind_effect_desc* d, const double* v, double* 
     int ok = isfinite(v[i]) && (q->lo_open ? v[i] > q->lo : v[i] >= q->lo) &&
              (q->hi_open ? v[i] < q->hi : v[i] <= q->hi) && (!q->choices || v[i] == floor(v[i]));
     if (!ok && q->choices) {
-      grind_fail(err, errsz, 0, "effects.%s.%s = %.17g: allowed is one of %s (0 to %g)",
-                 d->name, q->key, v[i], q->choices, q->hi);
-      return GRIND_EINVAL;
+      return grind_fail(err, errsz, GRIND_EINVAL,
+                        "effects.%s.%s = %.17g: allowed is one of %s (0 to %g)", d->name,
+                        q->key, v[i], q->choices, q->hi);
     }
     if (!ok) {
-      grind_fail(err, errsz, 0, "effects.%s.%s = %.17g is out of range: allowed is a number %s %g and "
-           "%s %g (%s)", d->name, q->key, v[i], q->lo_open ? ">" : ">=", q->lo,
-           q->hi_open ? "<" : "<=", q->hi, q->unit);
-      return GRIND_EINVAL;
+      return grind_fail(err, errsz, GRIND_EINVAL,
+                        "effects.%s.%s = %.17g is out of range: allowed is a number %s %g "
+                        "and %s %g (%s)", d->name, q->key, v[i], q->lo_open ? ">" : ">=",
+                        q->lo, q->hi_open ? "<" : "<=", q->hi, q->unit);
     }
     si[i] = v[i] * q->to_si;
   }
@@ -90,8 +89,8 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
   while (*p == ' ' || *p == '\t') p++;
   size_t len = strcspn(p, " \t");
   if (len == 0 || len >= sizeof name) {
-    grind_fail(err, errsz, 0, "effect = '%.60s': expected NAME KEY=VALUE ...", text);
-    return GRIND_EINVAL;
+    return grind_fail(err, errsz, GRIND_EINVAL, "effect = '%.60s': expected NAME KEY=VALUE ...",
+                      text);
   }
   memcpy(name, p, len);
   name[len] = 0;
@@ -99,8 +98,8 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
   const grind_effect_desc* d = grind_effect_find(name);
   if (!d) {
     list_names(NULL, names, sizeof names);
-    grind_fail(err, errsz, 0, "effect '%s' is not known; this library has: %s", name, names);
-    return GRIND_EINVAL;
+    return grind_fail(err, errsz, GRIND_EINVAL, "effect '%s' is not known; this library has: %s",
+                      name, names);
   }
   double v[GRIND_EFFECT_MAX_PARAMS];
   for (int i = 0; i < d->nparams; i++) v[i] = d->params[i].dflt;
@@ -113,13 +112,12 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
       if (strlen(d->params[i].key) == kl && !strncmp(p, d->params[i].key, kl)) k = i;
     if (k < 0 || p[kl] != '=') {
       list_names(d, names, sizeof names);
-      grind_fail(err, errsz, 0, "effect %s: '%.*s' is not one of its keys (KEY=VALUE): %s", name,
-           (int)(kl < 60 ? kl : 60), p, names);
-      return GRIND_EINVAL;
+      return grind_fail(err, errsz, GRIND_EINVAL,
+                        "effect %s: '%.*s' is not one of its keys (KEY=VALUE): %s", name,
+                        (int)(kl < 60 ? kl : 60), p, names);
     }
     const char* num = p + kl + 1;
     char* end;
-    errno = 0;
     double x = strtod(num, &end);
     if (end == num && d->params[k].choices) { /* a choice by its name */
       size_t nl = strcspn(num, " \t");
@@ -135,8 +133,8 @@ int grind_effect_parse(const char* text, const grind_effect_desc** out, double* 
       }
     }
     if (end == num || (*end && *end != ' ' && *end != '\t')) {
-      grind_fail(err, errsz, 0, "effects.%s.%s = '%.40s': expected a number", name, d->params[k].key, num);
-      return GRIND_EINVAL;
+      return grind_fail(err, errsz, GRIND_EINVAL, "effects.%s.%s = '%.40s': expected a number",
+                        name, d->params[k].key, num);
     }
     v[k] = x;
     p = end;

@@ -17,8 +17,7 @@
 int grind_loop_model_init(grind_loop_model* lm, const grind_model* m, grind_dyn* dyn,
                           char* err, size_t errsz) {
   if (!lm || !m) {
-    grind_fail(err, errsz, 0, "grind_loop_model_init: NULL loop or model");
-    return GRIND_EINVAL;
+    return grind_fail(err, errsz, GRIND_EINVAL, "grind_loop_model_init: NULL loop or model");
   }
   memset(lm, 0, sizeof *lm);
   lm->model = m;
@@ -31,26 +30,26 @@ int grind_loop_model_init(grind_loop_model* lm, const grind_model* m, grind_dyn*
 int grind_loop_add_effect(grind_loop_model* lm, const grind_effect_desc* d, const double* si,
                           char* err, size_t errsz) {
   if (!d || (d->nparams > 0 && !si) || d->nparams < 0 || d->nparams > GRIND_EFFECT_MAX_PARAMS) {
-    grind_fail(err, errsz, 0, "effect %s: no descriptor, or more than %d parameters",
-         d && d->name ? d->name : "?", GRIND_EFFECT_MAX_PARAMS);
-    return GRIND_EINVAL;
+    return grind_fail(err, errsz, GRIND_EINVAL,
+                      "effect %s: no descriptor, or more than %d parameters",
+                      d && d->name ? d->name : "?", GRIND_EFFECT_MAX_PARAMS);
   }
   if (lm->neffects >= GRIND_LOOP_MAX_EFFECTS) {
-    grind_fail(err, errsz, 0, "effect %s: the loop has room for %d effects, all taken", d->name,
-         GRIND_LOOP_MAX_EFFECTS);
-    return GRIND_ERANGE;
+    return grind_fail(err, errsz, GRIND_ERANGE,
+                      "effect %s: the loop has room for %d effects, all taken", d->name,
+                      GRIND_LOOP_MAX_EFFECTS);
   }
   int nd = (int)((d->state_bytes + sizeof(double) - 1) / sizeof(double));
   if (lm->state_doubles + nd > GRIND_LOOP_STATE_DOUBLES) {
-    grind_fail(err, errsz, 0, "effect %s: its state (%zu bytes) does not fit the loop's room for "
-         "effect states (%d of %d doubles taken)", d->name, d->state_bytes,
-         lm->state_doubles, GRIND_LOOP_STATE_DOUBLES);
-    return GRIND_ERANGE;
+    return grind_fail(err, errsz, GRIND_ERANGE,
+                      "effect %s: its state (%zu bytes) does not fit the loop's room for effect "
+                      "states (%d of %d doubles taken)", d->name, d->state_bytes,
+                      lm->state_doubles, GRIND_LOOP_STATE_DOUBLES);
   }
   for (int i = 0; i < d->nparams; i++)
     if (!isfinite(si[i])) {
-      grind_fail(err, errsz, 0, "effects.%s.%s: not finite", d->name, d->params[i].key);
-      return GRIND_EINVAL;
+      return grind_fail(err, errsz, GRIND_EINVAL, "effects.%s.%s: not finite", d->name,
+                        d->params[i].key);
     }
   if (d->check) {
     int rc = d->check(si, err, errsz);

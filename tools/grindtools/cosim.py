@@ -316,6 +316,7 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
     ckpts = {int(p.stem.split("-")[1]): p for p in (work / "checkpoints").glob("stroke-*.ckpt")
              if "-step-" not in p.name}   # the surfaces at stroke starts, not inside one
     return {"records": rec, "heights": h, "status": status, "report": report, "info": info,
+            "conf_text": text,
             "wall_s": wall, "checkpoints": ckpts}
 
 
@@ -357,7 +358,7 @@ def result_of(cfg: cfgmod.Config, facts: dict):
     st = facts["status"]["grind-processd"]
     res = sim.Result(cfg, si, tau, info["ratio"], recorder.records(), recorder.passes, facts["heights"],
                      st["removed_volume_m3"], list(st["warnings"]))
-    rc = native.RunConf.from_text(plan.make(cfg)[0], sim.description_name(cfg))
+    rc = native.RunConf.from_text(facts["conf_text"], sim.description_name(cfg))
     res._dyn = rc.structure(rc.model())        # owns what res.structure describes
     res.structure = sim.structure_of(cfg, res._dyn.handle if res._dyn else None)
     return res

@@ -398,12 +398,6 @@ def effect_check(name: str, key_values: list[float]) -> str | None:
 
 # ---- the closed loop (grind/loop.h) ----
 
-class LoopModelHead(C.Structure):
-    """The head of grind_loop_model (the rest, the effects' slots, is the library's)."""
-    _fields_ = [("model", C.c_void_p), ("dyn", C.c_void_p), ("D", C.c_double * 4),
-                ("diverge_limit_m", C.c_double)]
-
-
 class LoopDataHead(C.Structure):
     """The head of grind_loop_data: the loop's step and time, for messages."""
     _fields_ = [("step", C.c_int64), ("t_s", C.c_double)]
@@ -415,14 +409,6 @@ def _bind_loop() -> C.CDLL:
         P = C.POINTER
         for f in ("grind_sizeof_loop_model", "grind_sizeof_loop_data"):
             getattr(L, f).restype, getattr(L, f).argtypes = C.c_size_t, []
-        L.grind_loop_model_init.restype = C.c_int
-        L.grind_loop_model_init.argtypes = [C.c_void_p, P(Model), C.c_void_p, C.c_char_p, C.c_size_t]
-        L.grind_effect_parse.restype = C.c_int
-        L.grind_effect_parse.argtypes = [C.c_char_p, P(P(EffectDesc)), P(C.c_double),
-                                         C.c_char_p, C.c_size_t]
-        L.grind_loop_add_effect.restype = C.c_int
-        L.grind_loop_add_effect.argtypes = [C.c_void_p, P(EffectDesc), P(C.c_double),
-                                            C.c_char_p, C.c_size_t]
         L.grind_loop_reset.restype, L.grind_loop_reset.argtypes = None, [C.c_void_p, C.c_void_p]
         L.grind_loop_run_pass.restype = C.c_int64
         L.grind_loop_run_pass.argtypes = [C.c_void_p, C.c_void_p, P(State), P(Pass), C.c_int64,
@@ -438,26 +424,13 @@ def _aligned(nbytes: int):
 
 
 class ClosedLoop:
-    """A process with a structure (or none: rigid) and effects, stepped by libgrind."""
+    """The closed loop a run configuration describes (grind_runconf_loop: the structure,
+    its divergence limit, the effect lines in order) around a process, stepped by libgrind;
+    it owns the structure (dyn_handle, NULL for a rigid machine)."""
 
-    def __init__(self, proc: Process, dyn_handle=None, diverge_limit_m: float = 1e-3):
-        L = _bind_loop()
-        self.proc = proc
-        self._lm = _aligned(L.grind_sizeof_loop_model())
-        self._ld = _aligned(L.grind_sizeof_loop_data())
-        err = C.create_string_buffer(512)
-        if L.grind_loop_model_init(self._lm, C.byref(proc.model), dyn_handle, err, len(err)):
-            raise GrindError(err.value.decode())
-        LoopModelHead.from_buffer(self._lm).diverge_limit_m = diverge_limit_m
-        L.grind_loop_reset(self._lm, self._ld)
-
-    @classmethod
-    def from_runconf(cls, proc: Process, rc: "RunConf") -> "ClosedLoop":
-        """The loop a run configuration describes (grind_runconf_loop: the structure, its
-        divergence limit, the effect lines in order), owning its structure (dyn_handle)."""
+    def __init__(self, proc: Process, rc: "RunConf"):
         L = _bind_loop()
         _bind_runconf()
-        self = cls.__new__(cls)
         self.proc = proc
         self._lm = _aligned(L.grind_sizeof_loop_model())
         self._ld = _aligned(L.grind_sizeof_loop_data())
@@ -467,7 +440,6 @@ class ClosedLoop:
                                 err, len(err)):
             raise GrindError(_text(err.value))
         L.grind_loop_reset(self._lm, self._ld)
-        return self
 
     def close(self) -> None:
         if getattr(self, "dyn_handle", None):
@@ -476,18 +448,6 @@ class ClosedLoop:
 
     def __del__(self) -> None:
         self.close()
-
-    def add_effect(self, text: str) -> None:
-        """Registers an effect given as the run configuration writes it ("NAME KEY=VALUE
-        ..."; config.effect_lines), parsed and checked by the library."""
-        L = _bind_loop()
-        d = C.POINTER(EffectDesc)()
-        si = (C.c_double * MAX_EFFECT_PARAMS)()
-        err = C.create_string_buffer(512)
-        if (L.grind_effect_parse(text.encode(), C.byref(d), si, err, len(err))
-                or L.grind_loop_add_effect(self._lm, d, si, err, len(err))):
-            raise GrindError(err.value.decode())
-        L.grind_loop_reset(self._lm, self._ld)   # the new effect's initial state
 
     def run_pass(self, p: Pass, k0: int, k1: int, t0: float) -> np.ndarray:
         rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)

@@ -168,7 +168,7 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     si, tau, ratio, jobs = info["si"], info["tau"], info["ratio"], info["jobs"]
     rc = native.RunConf.from_text(text, description_name(cfg))
     proc = native.Process.from_runconf(rc)
-    loop = native.ClosedLoop.from_runconf(proc, rc)
+    loop = native.ClosedLoop(proc, rc)
     if heights is not None:
         native.set_heights(proc, heights)
     total = sum(n for _, _, n, _ in jobs)
