@@ -1,0 +1,1 @@
+"""The model-gap workflow (./grind gap): docs/gap.md."""

@@ -1,0 +1,169 @@
+"""The gap workflow's simulator: a dataset's nominal model, and the same passes simulated.
+
+A measured dataset's meta.json (docs/gapdata.md) states the operating point, the passes,
+the wheel, the workpiece and the nominal model (force law, machine modes, contact
+stiffness).  ``config_layer`` turns it into a ``./grind sim`` configuration layer (TOML
+keys, shop units) and ``machine_toml`` into a machine file; ``simulate`` runs the passes
+with the library (sim.run: every step in C) on one wheel-wide strip of the workpiece,
+since every candidate effect is uniform across the wheel, and returns each pass's forces
+in the dataset's frame:
+
+  fn_N   the normal force on the workpiece, > 0 pressing it down: the library's fz_N (the
+         force of the workpiece on the wheel, machine frame, eq. 7), what a dynamometer
+         under the workpiece measures;
+  ft_N   the tangential force on the workpiece along the wheel's cutting velocity:
+         -spin * fy_N (force.c: fy = -fn sin b - spin ft cos b on the wheel).
+
+The process-frame forces (fn, ft of eq. 1) differ from these by a few per mille to per
+cent; comparing the wrong frame with a dynamometer would be a false finding.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: effects this workflow fits, by the library's names, with the dataset's key names
+CANDIDATES = ("thermal", "wear", "droop", "compliance", "unbalance", "mode")
+
+
+@dataclass
+class SimPass:
+    index: int                 # 1-based
+    t_s: np.ndarray            # the simulation's campaign clock
+    y_mm: np.ndarray           # wheel centre relative to the workpiece
+    fn_N: np.ndarray           # dataset frame (see the module's docstring)
+    ft_N: np.ndarray
+    fn_process_N: np.ndarray   # process frame (eq. 1)
+    ft_process_N: np.ndarray
+    torque_Nm: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _get(meta: dict, *keys: str, default: Any = None) -> Any:
+    d: Any = meta
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return default
+        d = d[k]
+    return d
+
+
+def machine_toml(meta: dict) -> str | None:
+    """The machine file of the dataset's nominal model (its radial mode along Z, its
+    tangential mode along Y, both of the wheel), or None for a rigid machine."""
+    modes = _get(meta, "nominal_model", "machine_modes")
+    if not modes:
+        return None
+    lines = ["# the nominal machine of a measured dataset's meta.json (grindtools.gap.model)",
+             "[machine]", 'description = "nominal machine of a measured dataset"',
+             'method = "zoh"', "diverge_limit_mm = 1.0", ""]
+    for name, direction in (("radial", "[0.0, 1.0]"), ("tangential", "[1.0, 0.0]")):
+        md = modes.get(name)
+        if not md:
+            continue
+        lines += ["[[mode]]", f'name = "{name}"', 'body = "wheel"',
+                  f"frequency_hz = {float(md['f_Hz'])!r}", f"damping_ratio = {float(md['zeta'])!r}",
+                  f"modal_stiffness_N_per_um = {float(md['k_N_per_um'])!r}",
+                  f"direction_yz = {direction}", ""]
+    return "\n".join(lines)
+
+
+def spin_of(meta: dict) -> int:
+    """+1 when the wheel's lowest point moves towards +Y.  Up (conventional) grinding with
+    the wheel travelling along +y over the work: the wheel's surface at the contact moves
+    against the work's motion relative to the wheel, i.e. along +y."""
+    g = str(_get(meta, "wheel", "grinding", default="up")).lower()
+    direction = -1 if str(_get(meta, "passes", "direction", default="+y")).strip().startswith("-") else 1
+    up = not g.startswith("down")
+    return direction if up else -direction
+
+
+def config_layer(meta: dict, *, dy_mm: float = 0.01, effects: dict | None = None,
+                 machine_file: str = "", strip: bool = True,
+                 return_stroke_s: float | None = None, keep_hz: float = 200.0) -> dict:
+    """A ./grind sim configuration layer (TOML tables, shop units) for the dataset's
+    passes on its nominal model, with `effects` ({name: {key: value}}) enabled."""
+    op, nm = meta["operating_point"], meta["nominal_model"]
+    wheel, wp = meta["wheel"], meta["workpiece"]
+    npass = int(_get(meta, "passes", "n_passes", default=1))
+    width = float(wheel["width_mm"])
+    layer: dict[str, Any] = {
+        "wheel": {"diameter_mm": float(wheel["diameter_mm"]), "width_mm": width,
+                  "speed_rpm": float(op["wheel_rpm"]), "spin": spin_of(meta)},
+        "workpiece": {"length_mm": float(wp["length_y_mm"]),
+                      "width_mm": width if strip else float(wp["width_mm"]),
+                      "height_mm": float(wp.get("height_mm", 40.0))},
+        "machine": {"file": machine_file},
+        # one column as wide as the wheel: every candidate effect is uniform across it
+        "grid": {"dx_mm": width if strip else 1.0, "dy_mm": float(dy_mm), "dt_s": 0.0},
+        "force": {"K_J_per_mm3": float(nm["K_J_per_mm3"]), "n": float(nm["n"]),
+                  "mu": float(nm["mu_Fn_over_Ft"]),
+                  "contact_stiffness_N_per_um": float(nm.get("contact_stiffness_N_per_um",
+                                                             math.inf))},
+        "filter": {"enabled": True, "keep_hz": float(keep_hz)},
+        "programme": {"infeed_mm": float(op["infeed_mm"]),
+                      "table_speed_m_per_min": float(op["table_speed_m_per_min"]),
+                      "passes": npass, "spark_out_passes": 0, "cross_feed_mm": 0.0,
+                      "x_start_mm": 0.0, "alternate": False},
+        "output": {"record_every": 1, "progress": False},
+        "effects": {},
+    }
+    if return_stroke_s is not None and npass > 1:
+        layer["programme"]["return_stroke_s"] = float(return_stroke_s)
+    unb = float(nm.get("wheel_unbalance_um", 0.0) or 0.0)
+    eff = {k: dict(v) for k, v in (effects or {}).items()}
+    if unb and "unbalance" not in eff:
+        eff["unbalance"] = {"eccentricity_um": unb}
+    for name, keys in eff.items():
+        layer["effects"][name] = {"enabled": True, **keys}
+    return layer
+
+
+def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
+             return_stroke_s: float | None = None, keep_hz: float = 200.0,
+             workdir: str | Path | None = None) -> list[SimPass]:
+    """The dataset's passes simulated on its nominal model plus `effects`
+    ({name: {key: value}}, the library's [effects.NAME] keys); one SimPass per pass."""
+    from .. import config as cfgmod
+    from .. import sim
+    from .. import native
+    text = machine_toml(meta)
+    tmp = None
+    mfile = ""
+    if text is not None:
+        if workdir is None:
+            tmp = tempfile.TemporaryDirectory(prefix="grind-gap-")
+            workdir = tmp.name
+        mpath = Path(workdir) / "machine.toml"
+        if not mpath.exists() or mpath.read_text() != text:
+            mpath.write_text(text)
+        mfile = str(mpath)
+    try:
+        layer = config_layer(meta, dy_mm=dy_mm, effects=effects, machine_file=mfile,
+                             return_stroke_s=return_stroke_s, keep_hz=keep_hz)
+        cfg = cfgmod.merge(cfgmod.load(), layer, "the dataset's nominal model")
+        cfgmod.check_consistency(cfg)
+        res = sim.run(cfg, progress=False)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    rec = res.records
+    col = sim.COLUMNS.index
+    spin = int(cfg["wheel"]["spin"])
+    out = []
+    for k, pr in enumerate(res.passes):
+        m = rec[:, col("pass")] == pr.stroke.index
+        r = rec[m]
+        out.append(SimPass(index=k + 1, t_s=r[:, col("t_s")], y_mm=r[:, col("y_m")] * 1e3,
+                           fn_N=r[:, col("fz_N")], ft_N=-spin * r[:, col("fy_N")],
+                           fn_process_N=r[:, col("fn_N")], ft_process_N=r[:, col("ft_N")],
+                           torque_Nm=r[:, col("torque_Nm")],
+                           extra={"actual_infeed_m": pr.means.get("actual_infeed_m"),
+                                  "window": pr.window}))
+    return out
