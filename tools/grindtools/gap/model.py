@@ -132,7 +132,6 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
     ({name: {key: value}}, the library's [effects.NAME] keys); one SimPass per pass."""
     from .. import config as cfgmod
     from .. import sim
-    from .. import native
     text = machine_toml(meta)
     tmp = None
     mfile = ""
@@ -147,19 +146,26 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
     try:
         layer = config_layer(meta, dy_mm=dy_mm, effects=effects, machine_file=mfile,
                              return_stroke_s=return_stroke_s, keep_hz=keep_hz)
+        if "return_stroke_s" not in cfgmod.schema()["programme"]:   # TEMPORARY until returns land
+            layer["programme"].pop("return_stroke_s", None)
         cfg = cfgmod.merge(cfgmod.load(), layer, "the dataset's nominal model")
         cfgmod.check_consistency(cfg)
         res = sim.run(cfg, progress=False)
     finally:
         if tmp is not None:
             tmp.cleanup()
+    return passes_of(res, cfg)
+
+
+def passes_of(res, cfg) -> list[SimPass]:
+    """A sim.run result's cutting strokes as SimPasses in the dataset's frame."""
+    from .. import sim
     rec = res.records
     col = sim.COLUMNS.index
     spin = int(cfg["wheel"]["spin"])
     out = []
     for k, pr in enumerate(res.passes):
-        m = rec[:, col("pass")] == pr.stroke.index
-        r = rec[m]
+        r = rec[rec[:, col("pass")] == pr.stroke.index]
         out.append(SimPass(index=k + 1, t_s=r[:, col("t_s")], y_mm=r[:, col("y_m")] * 1e3,
                            fn_N=r[:, col("fz_N")], ft_N=-spin * r[:, col("fy_N")],
                            fn_process_N=r[:, col("fn_N")], ft_process_N=r[:, col("ft_N")],

@@ -1,0 +1,323 @@
+"""Candidate effects: how each is parameterised, started from its signature, fitted with
+the simulator in the loop and scored on held-out data.
+
+Each candidate is one of the library's effects ([effects.NAME]) with the parameters the
+workflow fits; every model, the nominal one included, also fits a scale on the force
+model's K (the specific energy's constant, eq. 13): two implementations of the same
+paper, or a K identified on other passes, differ by a few per mille in the mean force,
+far above the noise of a pass mean, and without this nuisance every mismatch of level
+would be taken for an effect.  The scale has a prior: K is known to K_PRIOR (a
+relative standard uncertainty, what an identification on static passes gives), so that
+it takes up a mismatch of level but not an effect that builds up over a campaign (wheel
+wear, which lowers the force pass after pass much as a smaller K would).  Parameters are fitted in transformed coordinates (logs of
+positive scales) by scipy's least_squares on the training blocks of the candidate's view,
+each sample divided by the view's noise level; the start is the signature's own estimate
+(the effect's response at a reference parameter, scaled by least squares onto the
+residual, for each value of a coarse grid of its time constant or shape).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy import optimize
+
+from . import views as V
+
+
+@dataclass
+class Fit:
+    name: str
+    view: str
+    params: dict[str, float]                      # the effect's keys, their units
+    stderr: dict[str, float]
+    k_scale: float
+    train_chi2: float
+    heldout_chi2: float
+    n_heldout: int
+    n_params: int
+    gap_after: float                              # held-out RMS in the view's unit
+    evaluations: int
+    fixed: dict = field(default_factory=dict)     # keys not fitted (profile, wheel mass)
+    score: float = math.nan
+    note: str = ""
+
+    def effect_keys(self) -> dict:
+        return {**self.fixed, **self.params}
+
+
+@dataclass
+class Spec:
+    """One candidate: its effect, its view, its fitted keys with their transforms."""
+    name: str
+    view: str
+    keys: list[str]
+    to_x: list[Callable[[float], float]]
+    from_x: list[Callable[[float], float]]
+    fixed: dict = field(default_factory=dict)
+    label: str = ""
+
+
+LOG = (math.log, math.exp)
+K_PRIOR = 0.01
+
+
+def spec_list(meta: dict) -> list[Spec]:
+    mass = float(meta.get("wheel", {}).get("mass_kg", 14.0))
+    return [
+        Spec("thermal", "mean", ["gain_um_per_kW", "tau_s"], [LOG[0]] * 2, [LOG[1]] * 2),
+        Spec("wear", "mean", ["G_ratio"], [LOG[0]], [LOG[1]]),
+        Spec("droop", "mean", ["rpm_per_Nm", "tau_s"], [LOG[0]] * 2, [LOG[1]] * 2),
+        Spec("compliance", "mean", ["k_N_per_um"], [LOG[0]], [LOG[1]],
+             fixed={"profile": "middle"}, label="compliance (middle)"),
+        Spec("compliance", "mean", ["k_N_per_um"], [LOG[0]], [LOG[1]],
+             fixed={"profile": "ends"}, label="compliance (ends)"),
+        Spec("unbalance", "line", ["eccentricity_um", "phase_deg"],
+             [LOG[0], lambda v: v], [LOG[1], lambda v: v], fixed={"wheel_mass_kg": mass}),
+    ]
+
+
+def effect_params(spec: Spec, values: dict[str, float], meta: dict) -> dict:
+    """The library's [effects.NAME] keys for a candidate's fitted values."""
+    p = {**spec.fixed}
+    if spec.name == "droop":      # tau = J d (d in rad/s per N m): J = tau / d
+        d = values["rpm_per_Nm"]
+        p["rpm_per_Nm"] = d
+        p["inertia_kg_m2"] = values["tau_s"] / (d * 2 * math.pi / 60.0)
+    elif spec.name == "unbalance":
+        p["eccentricity_um"] = values["eccentricity_um"]
+        p["phase_deg"] = (values["phase_deg"] + 180.0) % 360.0 - 180.0
+    else:
+        p.update(values)
+    return p
+
+
+# Reference parameters for the signature's estimate, and the grid of each candidate's
+# time constant (s) or nothing.
+REFERENCE = {
+    "thermal": ({"gain_um_per_kW": 1.0}, "tau_s", (0.3, 1.0, 3.0, 10.0)),
+    "wear": ({"G_ratio": 10.0}, None, (None,)),
+    "droop": ({"rpm_per_Nm": 5.0}, "tau_s", (0.1, 0.3, 1.0, 3.0)),
+    "compliance": ({"k_N_per_um": 200.0}, None, (None,)),
+}
+# how each reference parameter's amplitude scales: the effect ~ a * value (a > 0 scales
+# the value), or ~ a / value
+AMPLITUDE = {"gain_um_per_kW": 1, "G_ratio": -1, "rpm_per_Nm": 1, "k_N_per_um": -1}
+
+
+class Problem:
+    """A dataset, its cleaned passes and the simulator, for the fits."""
+
+    def __init__(self, ds, cleaned, chain, *, dy_mm: float, return_s: float | None,
+                 nblocks: int = 8):
+        self.ds, self.cleaned, self.chain = ds, cleaned, chain
+        self.meta = ds.meta
+        self.dy_mm, self.return_s, self.nblocks = dy_mm, return_s, nblocks
+        self.evaluations = 0
+        self.cache: dict = {}
+        self.masks = None
+        nominal = self.views({}, 1.0)
+        self.masks = [(v.steady, v.contact) for v in nominal]
+        self.nominal = nominal
+        mv = V.mean_view(nominal, nblocks=nblocks)
+        self.sigma_mean = mv.sigma
+        self.sigma_line = [max(V.line_noise(v, v.residual(), v.wheel_hz, self.line_mask(v, 1)),
+                               V.line_noise(v, v.residual(), v.wheel_hz, self.line_mask(v, 0)))
+                           for v in nominal]
+
+    # ---- the simulator in the loop --------------------------------------------------
+    def simulate(self, effects: dict, k_scale: float):
+        from . import model
+        key = (repr(sorted((k, tuple(sorted(v.items()))) for k, v in effects.items())),
+               round(k_scale, 12))
+        if key in self.cache:
+            return self.cache[key]
+        meta = dict(self.meta)
+        nm = dict(meta["nominal_model"])
+        nm["K_J_per_mm3"] = float(nm["K_J_per_mm3"]) * k_scale
+        meta["nominal_model"] = nm
+        self.evaluations += 1
+        sp = model.simulate(meta, effects, dy_mm=self.dy_mm, return_stroke_s=self.return_s)
+        if len(self.cache) > 64:
+            self.cache.clear()
+        self.cache[key] = sp
+        return sp
+
+    def views(self, effects: dict, k_scale: float) -> list[V.PassView]:
+        from . import compare
+        return compare.views_of(self.ds, self.cleaned, self.simulate(effects, k_scale), self.chain,
+                                self.masks)
+
+    def line_mask(self, v: V.PassView, parity: int) -> np.ndarray:
+        idx = np.flatnonzero(v.steady)
+        m = np.zeros_like(v.steady)
+        if len(idx) == 0:
+            return m
+        t0, t1 = v.t_s[idx[0]], v.t_s[idx[-1]]
+        blk = np.minimum(self.nblocks - 1,
+                         ((v.t_s - t0) / max(t1 - t0, 1e-9) * self.nblocks).astype(int))
+        m[idx] = (blk[idx] % 2) == parity
+        return m
+
+    # ---- residual vectors of the views ----------------------------------------------
+    def mean_residual(self, pv: list[V.PassView], parity: int) -> np.ndarray:
+        mv = V.mean_view(pv, nblocks=self.nblocks, sigma=self.sigma_mean)
+        sel = (mv.block % 2) == parity
+        return mv.value[sel] / self.sigma_mean
+
+    def line_residual(self, pv: list[V.PassView], parity: int) -> np.ndarray:
+        out = []
+        for v, s in zip(pv, self.sigma_line):
+            a = V.lockin(v, v.residual(), v.wheel_hz, self.line_mask(v, parity))
+            out += [a.real / s, a.imag / s]
+        return np.asarray(out)
+
+    def residual(self, view: str, pv, parity: int) -> np.ndarray:
+        return self.mean_residual(pv, parity) if view == "mean" else self.line_residual(pv, parity)
+
+    def gap(self, view: str, pv, parity: int) -> float:
+        """The held-out gap in the view's unit: RMS of the 10 Hz residual (N), or the
+        RMS over passes of the line's amplitude (N)."""
+        r = self.residual(view, pv, parity)
+        if view == "mean":
+            return float(np.sqrt(np.mean(r ** 2)) * self.sigma_mean)
+        s = np.repeat(self.sigma_line, 2)
+        amp2 = (r * s) ** 2
+        return float(np.sqrt(np.sum(amp2) / len(self.sigma_line)))
+
+    # ---- the nominal model, K recalibrated -----------------------------------------
+    def fit_nominal(self) -> Fit:
+        def res(x):
+            return np.append(self.mean_residual(self.views({}, math.exp(x[0])), 0),
+                             x[0] / K_PRIOR)
+        sol = optimize.least_squares(res, [0.0], diff_step=1e-3, x_scale=[0.01])
+        ks = math.exp(sol.x[0])
+        pv = self.views({}, ks)
+        out = {}
+        for view in ("mean", "line"):
+            r_ho = self.residual(view, pv, 1)
+            out[view] = (float(np.sum(r_ho ** 2)), len(r_ho), self.gap(view, pv, 1))
+        self.k_nominal = ks
+        self.nominal_calibrated = pv
+        f = Fit("none", "mean", {}, {}, ks, float(np.sum(sol.fun ** 2)), out["mean"][0],
+                out["mean"][1], 1, out["mean"][2], self.evaluations)
+        f.extra = out
+        return f
+
+    # ---- a candidate --------------------------------------------------------------
+    def fit(self, spec: Spec) -> Fit:
+        if spec.view == "line":
+            return self._fit_line(spec)
+        return self._fit_mean(spec)
+
+    def _start_mean(self, spec: Spec) -> tuple[dict, float]:
+        """The signature's estimate: for each grid value of the time constant, the
+        effect's response at the reference amplitude scaled onto the training residual."""
+        ref, grid_key, grid = REFERENCE[spec.name]
+        base = self.mean_residual(self.views({}, self.k_nominal), 0)
+        best = None
+        for g in grid:
+            vals = dict(ref)
+            if grid_key:
+                vals[grid_key] = g
+            pv = self.views({spec.name: effect_params(spec, vals, self.meta)}, self.k_nominal)
+            resp = base - self.mean_residual(pv, 0)   # the effect's response, noise units
+            denom = float(resp @ resp)
+            if denom <= 0:
+                continue
+            a = float(resp @ base) / denom
+            chi = float(np.sum((base - a * resp) ** 2))
+            if a > 0 and (best is None or chi < best[0]):
+                best = (chi, a, vals)
+        if best is None:
+            return dict(ref, **({grid_key: grid[len(grid) // 2]} if grid_key else {})), 0.0
+        chi, a, vals = best
+        start = dict(vals)
+        for k, v in ref.items():
+            start[k] = v * a if AMPLITUDE[k] > 0 else v / a
+        return start, a
+
+    def _fit_mean(self, spec: Spec) -> Fit:
+        ev0 = self.evaluations
+        start, amp = self._start_mean(spec)
+        x0 = [spec.to_x[i](start[k]) for i, k in enumerate(spec.keys)] + [math.log(self.k_nominal)]
+
+        def values(x):
+            return {k: spec.from_x[i](x[i]) for i, k in enumerate(spec.keys)}
+
+        def res(x):
+            try:
+                pv = self.views({spec.name: effect_params(spec, values(x), self.meta)},
+                                math.exp(x[-1]))
+            except Exception:          # a parameter outside the library's range
+                return np.full(self._ntrain + 1, 1e3)
+            return np.append(self.mean_residual(pv, 0), x[-1] / K_PRIOR)
+
+        self._ntrain = len(self.mean_residual(self.nominal, 0))
+        sol = optimize.least_squares(res, x0, diff_step=1e-3, max_nfev=24, method="trf",
+                                    xtol=1e-3, ftol=1e-4)
+        return self._finish(spec, sol, values, ev0)
+
+    def _fit_line(self, spec: Spec) -> Fit:
+        ev0 = self.evaluations
+        e0 = 50.0
+        base = self.line_residual(self.views({}, self.k_nominal), 0)
+        vals = {"eccentricity_um": e0, "phase_deg": 0.0}
+        pv = self.views({spec.name: effect_params(spec, vals, self.meta)}, self.k_nominal)
+        resp = base - self.line_residual(pv, 0)     # the line of e0 at phase 0 (noise units)
+        # the line is linear in e exp(j phase): fit the complex factor c, e = e0 |c|
+        rc = resp[0::2] + 1j * resp[1::2]
+        bc = base[0::2] + 1j * base[1::2]
+        c = complex(np.vdot(rc, bc) / max(np.vdot(rc, rc).real, 1e-300))
+        e_start = max(e0 * abs(c), 1e-3)
+        # our lock-in's phase convention: a factor c turns the line by -arg(c)
+        ph_start = -math.degrees(math.atan2(c.imag, c.real))
+        x0 = [math.log(e_start), ph_start, math.log(self.k_nominal)]
+
+        def values(x):
+            return {"eccentricity_um": math.exp(x[0]), "phase_deg": x[1]}
+
+        def res(x):
+            pv = self.views({spec.name: effect_params(spec, values(x), self.meta)},
+                            math.exp(x[-1]))
+            return np.concatenate([self.line_residual(pv, 0), self.mean_residual(pv, 0),
+                                   [x[-1] / K_PRIOR]])
+
+        self._ntrain = None
+        sol = optimize.least_squares(res, x0, diff_step=1e-3, max_nfev=30, x_scale=[0.1, 5, 0.01])
+        return self._finish(spec, sol, values, ev0)
+
+    def _finish(self, spec: Spec, sol, values, ev0: int) -> Fit:
+        x = sol.x
+        vals = values(x)
+        # standard errors: the Jacobian in x, scaled by the residual's own variance
+        J = sol.jac
+        dof = max(1, len(sol.fun) - len(x))
+        s2 = max(1.0, float(np.sum(sol.fun ** 2)) / dof)
+        try:
+            cov = np.linalg.inv(J.T @ J) * s2
+        except np.linalg.LinAlgError:
+            cov = np.full((len(x), len(x)), np.inf)
+        se = {}
+        for i, k in enumerate(spec.keys):
+            sx = math.sqrt(max(cov[i, i], 0.0)) if np.isfinite(cov[i, i]) else math.inf
+            se[k] = vals[k] * sx if spec.from_x[i] is math.exp else sx
+        params = effect_params(spec, vals, self.meta)
+        pv = self.views({spec.name: params}, math.exp(x[-1]))
+        r_ho = self.residual(spec.view, pv, 1)
+        fitted = {k: v for k, v in params.items() if k not in spec.fixed}
+        stderr = dict(se)
+        if spec.name == "droop":
+            d, tau = vals["rpm_per_Nm"], vals["tau_s"]
+            stderr["inertia_kg_m2"] = params["inertia_kg_m2"] * math.hypot(
+                se["tau_s"] / tau, se["rpm_per_Nm"] / d)
+        f = Fit(spec.name, spec.view, fitted, stderr, math.exp(x[-1]),
+                float(np.sum(sol.fun ** 2)), float(np.sum(r_ho ** 2)), len(r_ho),
+                len(spec.keys), self.gap(spec.view, pv, 1), self.evaluations - ev0,
+                fixed=dict(spec.fixed))
+        f.views = pv
+        f.label = spec.label or spec.name
+        return f
