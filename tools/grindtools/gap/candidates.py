@@ -124,8 +124,10 @@ class Problem:
         self.nominal = nominal
         mv = V.mean_view(nominal, nblocks=nblocks)
         self.sigma_mean = mv.sigma
-        self.sigma_line = [max(V.line_noise(v, v.residual(), v.wheel_hz, self.line_mask(v, 1)),
-                               V.line_noise(v, v.residual(), v.wheel_hz, self.line_mask(v, 0)))
+        # the line's noise from the whole steady part (a lock-in beside the wheel frequency;
+        # the alternating blocks' own sidelobes would leak the line into its neighbours),
+        # for half of it
+        self.sigma_line = [V.line_noise(v, v.residual(), v.wheel_hz) * math.sqrt(2.0)
                            for v in nominal]
 
     # ---- the simulator in the loop --------------------------------------------------
