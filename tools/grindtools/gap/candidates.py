@@ -63,6 +63,13 @@ class Spec:
 
 LOG = (math.log, math.exp)
 K_PRIOR = 0.01
+# the spectrum view's simulations: grit noise as a real process has it (the specific
+# energy fluctuating as a unit Ornstein-Uhlenbeck process; its level is a nuisance fitted
+# with the white floor, so GRIT_SIGMA only sets the simulation's), with fixed seeds so that
+# the fit's objective is smooth in the parameters (common random numbers)
+GRIT_SIGMA = 0.08
+GRIT_TAU_S = 2e-4
+GRIT_SEEDS = (11, 12)
 
 
 def spec_list(meta: dict) -> list[Spec]:
@@ -75,6 +82,7 @@ def spec_list(meta: dict) -> list[Spec]:
              fixed={"profile": "middle"}, label="compliance (middle)"),
         Spec("compliance", "mean", ["k_N_per_um"], [LOG[0]], [LOG[1]],
              fixed={"profile": "ends"}, label="compliance (ends)"),
+        Spec("mode", "spectrum", ["f_Hz", "zeta", "k_N_per_um"], [LOG[0]] * 3, [LOG[1]] * 3),
         Spec("unbalance", "line", ["eccentricity_um", "phase_deg"],
              [LOG[0], lambda v: v], [LOG[1], lambda v: v], fixed={"wheel_mass_kg": mass}),
     ]
@@ -112,8 +120,14 @@ class Problem:
     """A dataset, its cleaned passes and the simulator, for the fits."""
 
     def __init__(self, ds, cleaned, chain, *, dy_mm: float, return_s: float | None,
-                 nblocks: int = 8):
+                 nblocks: int = 8, spec_dy_mm: float = 0.01):
         self.ds, self.cleaned, self.chain = ds, cleaned, chain
+        self.spec_dy_mm = spec_dy_mm
+        self._meas_psd: dict = {}
+        # the fits' coarse grid keeps eq. 11's filter below its cell frequency
+        vw = float(ds.meta["operating_point"]["table_speed_m_per_min"]) / 60.0
+        self.keep_hz = min(200.0, vw / (dy_mm * 1e-3) / 10.0)
+        self.spec_keep_hz = min(600.0, vw / (spec_dy_mm * 1e-3) / 10.0)
         self.meta = ds.meta
         self.dy_mm, self.return_s, self.nblocks = dy_mm, return_s, nblocks
         self.evaluations = 0
@@ -131,10 +145,11 @@ class Problem:
                            for v in nominal]
 
     # ---- the simulator in the loop --------------------------------------------------
-    def simulate(self, effects: dict, k_scale: float):
+    def simulate(self, effects: dict, k_scale: float, dy_mm: float | None = None):
         from . import model
+        dy_mm = self.dy_mm if dy_mm is None else dy_mm
         key = (repr(sorted((k, tuple(sorted(v.items()))) for k, v in effects.items())),
-               round(k_scale, 12))
+               round(k_scale, 12), dy_mm)
         if key in self.cache:
             return self.cache[key]
         meta = dict(self.meta)
@@ -142,16 +157,104 @@ class Problem:
         nm["K_J_per_mm3"] = float(nm["K_J_per_mm3"]) * k_scale
         meta["nominal_model"] = nm
         self.evaluations += 1
-        sp = model.simulate(meta, effects, dy_mm=self.dy_mm, return_stroke_s=self.return_s)
+        sp = model.simulate(meta, effects, dy_mm=dy_mm, return_stroke_s=self.return_s,
+                            keep_hz=self.keep_hz if dy_mm == self.dy_mm else self.spec_keep_hz)
         if len(self.cache) > 64:
             self.cache.clear()
         self.cache[key] = sp
         return sp
 
-    def views(self, effects: dict, k_scale: float) -> list[V.PassView]:
+    def views(self, effects: dict, k_scale: float, dy_mm: float | None = None) -> list[V.PassView]:
         from . import compare
-        return compare.views_of(self.ds, self.cleaned, self.simulate(effects, k_scale), self.chain,
-                                self.masks)
+        return compare.views_of(self.ds, self.cleaned, self.simulate(effects, k_scale, dy_mm),
+                                self.chain, self.masks)
+
+    # ---- the spectrum: the simulation with grit noise beside the measured spectrum -----
+    def spectral_residual(self, effects: dict, parity: int) -> np.ndarray:
+        key = parity
+        if key not in self._meas_psd:
+            self._meas_psd[key] = [V.fold_psd(v, v.meas["fn"], parity) for v in self.nominal]
+        meas = self._meas_psd[key]
+        pm, ps, bands, km, ks = [], [], [], 0, 0
+        for seed in GRIT_SEEDS:
+            eff = dict(effects)
+            eff["grit"] = {"sigma": GRIT_SIGMA, "tau_s": GRIT_TAU_S, "seed": seed}
+            pv = self.views(eff, self.k_nominal, self.spec_dy_mm)
+            for i, v in enumerate(pv):
+                f, p, k = V.fold_psd(v, v.sim["fn"], None)
+                if f is None or meas[i][0] is None:
+                    continue
+                if seed == GRIT_SEEDS[0]:
+                    pm.append(meas[i][1])
+                    bands.append(V.spectrum_band(f, v.rate_hz, v.wheel_hz))
+                    ps.append(p / len(GRIT_SEEDS))
+                    km += meas[i][2]
+                else:
+                    ps[i] = ps[i] + p / len(GRIT_SEEDS)
+                ks += k
+        if not pm:
+            return np.zeros(0)
+        kmean, ksim = km // len(pm), ks // len(pm)
+        self.spec_sd = math.sqrt(1.0 / max(kmean, 1) + 1.0 / max(ksim, 1))
+        return V.spectral_z(pm, ps, kmean, ksim, bands)
+
+    def _fit_mode(self, spec: "Spec") -> "Fit":
+        ev0 = self.evaluations
+        base = self.spectral_residual({}, 0)
+        # the signature: where the log ratio stands highest (smoothed over 3 bins)
+        f_axis = self._band_freqs()
+        sm = np.convolve(base, np.ones(3) / 3, mode="same") if len(base) > 3 else base
+        f0 = float(f_axis[int(np.argmax(sm))]) if len(sm) else 150.0
+        best = None
+        for zeta in (0.02, 0.05):
+            for k in (40.0, 100.0, 250.0):
+                vals = {"f_Hz": f0, "zeta": zeta, "k_N_per_um": k}
+                try:
+                    r = self.spectral_residual({"mode": vals}, 0)
+                except Exception:
+                    continue
+                c = float(r @ r)
+                if best is None or c < best[0]:
+                    best = (c, vals)
+        vals0 = best[1] if best else {"f_Hz": f0, "zeta": 0.03, "k_N_per_um": 100.0}
+        x0 = [math.log(vals0[k]) for k in spec.keys]
+
+        def values(x):
+            return {k: math.exp(x[i]) for i, k in enumerate(spec.keys)}
+
+        n = len(base)
+
+        def res(x):
+            try:
+                return self.spectral_residual({"mode": values(x)}, 0)
+            except Exception:
+                return np.full(n, 30.0)
+
+        sol = optimize.least_squares(res, x0, diff_step=1e-2, max_nfev=20, xtol=1e-3,
+                                     ftol=1e-3)
+        vals = values(sol.x)
+        J = sol.jac
+        s2 = max(1.0, float(np.sum(sol.fun ** 2)) / max(1, len(sol.fun) - 3))
+        try:
+            cov = np.linalg.inv(J.T @ J) * s2
+            se = {k: vals[k] * math.sqrt(max(cov[i, i], 0)) for i, k in enumerate(spec.keys)}
+        except np.linalg.LinAlgError:
+            se = {k: math.inf for k in spec.keys}
+        r_ho = self.spectral_residual({"mode": vals}, 1)
+        f = Fit("mode", "spectrum", vals, se, self.k_nominal, float(np.sum(sol.fun ** 2)),
+                float(np.sum(r_ho ** 2)), len(r_ho), 3,
+                float(np.sqrt(np.mean(r_ho ** 2)) * self.spec_sd), self.evaluations - ev0)
+        f.label = "mode"
+        f.views = None
+        return f
+
+    def _band_freqs(self) -> np.ndarray:
+        out = []
+        for v in self.nominal:
+            f, p, k = V.fold_psd(v, v.meas["fn"], 0)
+            if f is not None:
+                out.append(f[V.spectrum_band(f, v.rate_hz, v.wheel_hz)])
+        return np.concatenate(out) if out else np.zeros(0)
 
     def line_mask(self, v: V.PassView, parity: int) -> np.ndarray:
         idx = np.flatnonzero(v.steady)
@@ -180,15 +283,25 @@ class Problem:
     def residual(self, view: str, pv, parity: int) -> np.ndarray:
         return self.mean_residual(pv, parity) if view == "mean" else self.line_residual(pv, parity)
 
-    def gap(self, view: str, pv, parity: int) -> float:
-        """The held-out gap in the view's unit: RMS of the 10 Hz residual (N), or the
-        RMS over passes of the line's amplitude (N)."""
+    def gap(self, view: str, pv, parity: int, effects: dict | None = None) -> float:
+        """The held-out gap in the view's unit: RMS of the 10 Hz residual (N), the RMS
+        over passes of the line's amplitude (N), or the RMS of the log spectral ratio over
+        the band (1; of the simulation with `effects` and grit)."""
+        if view == "spectrum":
+            z = self.spectral_residual(effects or {}, parity)
+            return float(np.sqrt(np.mean(z ** 2)) * self.spec_sd) if len(z) else 0.0
         r = self.residual(view, pv, parity)
         if view == "mean":
             return float(np.sqrt(np.mean(r ** 2)) * self.sigma_mean)
         s = np.repeat(self.sigma_line, 2)
         amp2 = (r * s) ** 2
         return float(np.sqrt(np.sum(amp2) / len(self.sigma_line)))
+
+    @staticmethod
+    def has_grit() -> bool:
+        from .. import native
+        return any(e.name == "grit" for e in native.effects()) and any(
+            e.name == "mode" for e in native.effects())
 
     # ---- the nominal model, K recalibrated -----------------------------------------
     def fit_nominal(self) -> Fit:
@@ -202,6 +315,11 @@ class Problem:
         for view in ("mean", "line"):
             r_ho = self.residual(view, pv, 1)
             out[view] = (float(np.sum(r_ho ** 2)), len(r_ho), self.gap(view, pv, 1))
+        if self.has_grit():
+            r_ho = self.spectral_residual({}, 1)
+            out["spectrum"] = (float(np.sum(r_ho ** 2)), len(r_ho),
+                               float(np.sqrt(np.mean(r_ho ** 2)) * self.spec_sd)
+                               if len(r_ho) else 0.0)
         self.k_nominal = ks
         self.nominal_calibrated = pv
         f = Fit("none", "mean", {}, {}, ks, float(np.sum(sol.fun ** 2)), out["mean"][0],
@@ -211,6 +329,10 @@ class Problem:
 
     # ---- a candidate --------------------------------------------------------------
     def fit(self, spec: Spec) -> Fit:
+        if spec.view == "spectrum" and not self.has_grit():
+            raise RuntimeError("this build of libgrind has no grit or mode effect")
+        if spec.view == "spectrum":
+            return self._fit_mode(spec)
         if spec.view == "line":
             return self._fit_line(spec)
         return self._fit_mean(spec)

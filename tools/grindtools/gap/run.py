@@ -103,6 +103,8 @@ def decide(base: CA.Fit, fits: list[CA.Fit]) -> tuple[CA.Fit | None, list[dict]]
     table = []
     best = None
     for f in fits:
+        if f.view not in base.extra:
+            continue
         b_chi, b_n, _ = base.extra[f.view]
         d = b_chi - f.heldout_chi2
         excess = max(b_chi - b_n, 1e-9)
@@ -165,16 +167,23 @@ def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
     views_after = compare.views_of(ds, cleaned, final, chain, masks)
     nominal_fine = model.simulate(ds.meta, {}, dy_mm=final_dy_mm, return_stroke_s=return_s)
     views_before = compare.views_of(ds, cleaned, nominal_fine, chain, masks)
-    g_before = pb.gap(view, views_before, 1)
-    g_after = pb.gap(view, views_after, 1)
-    noise_floor = pb.sigma_mean if view == "mean" else float(
-        np.sqrt(np.mean(np.square(pb.sigma_line))))
+    if view == "spectrum":      # of the simulation with grit noise, at the fits' K
+        g_before = pb.gap(view, None, 1, {})
+        g_after = pb.gap(view, None, 1, effects)
+        noise_floor = pb.spec_sd        # the log ratio's own scatter, from the segment count
+    else:
+        g_before = pb.gap(view, views_before, 1)
+        g_after = pb.gap(view, views_after, 1)
+        noise_floor = pb.sigma_mean if view == "mean" else float(
+            np.sqrt(np.mean(np.square(pb.sigma_line))))
     result = {
         "dataset": str(path), "name": ds.name, "kind": ds.kind, "verdict": verdict,
         "view": {"mean": "10 Hz mean force (Fn), held-out blocks",
-                 "line": "line at the wheel frequency (Fn, Ft), held-out blocks"}[view],
+                 "line": "line at the wheel frequency (Fn, Ft), held-out blocks",
+                 "spectrum": "log PSD ratio measured/simulated (Fn) over "
+                             f"{V.SPEC_BAND_HZ[0]:g}-{V.SPEC_BAND_HZ[1]:g} Hz, held-out segments"}[view],
         "gap_before": g_before, "gap_after": g_after, "noise_floor": noise_floor,
-        "gap_unit": "N",
+        "gap_unit": "1 (log ratio)" if view == "spectrum" else "N",
         "k_scale": k_scale,
         "nominal_k_recalibrated": base.k_scale,
         "return_stroke_s": return_s,

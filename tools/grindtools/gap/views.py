@@ -165,3 +165,54 @@ def psd(x: np.ndarray, rate_hz: float, seg_s: float = 0.128) -> tuple[np.ndarray
     f, p = signal.welch(signal.detrend(x), fs=rate_hz, nperseg=nper, noverlap=nper // 2)
     nseg = max(1, (len(x) - nper) // (nper // 2) + 1)
     return f, p, nseg
+
+
+SPEC_SEG_S = 0.128     # the spectrum view's segment (7.8 Hz resolution)
+SPEC_BAND_HZ = (40.0, 700.0)
+
+
+def fold_psd(v: PassView, x: np.ndarray, parity: int | None, seg_s: float = SPEC_SEG_S):
+    """Hann periodograms of x over non-overlapping segments of the steady part (linear
+    trend removed from each), averaged over the segments of one fold (segment j is in
+    fold j % 2; parity None: all); returns f, the mean periodogram, the segment count."""
+    idx = np.flatnonzero(v.steady)
+    n = int(round(seg_s * v.rate_hz))
+    if len(idx) < n:
+        return None, None, 0
+    nseg = len(idx) // n
+    ps = []
+    for j in range(nseg):
+        if parity is not None and j % 2 != parity:
+            continue
+        seg = x[idx[j * n:(j + 1) * n]]
+        f, p = signal.periodogram(signal.detrend(seg), fs=v.rate_hz, window="hann")
+        ps.append(p)
+    if not ps:
+        return None, None, 0
+    return f, np.mean(ps, axis=0), len(ps)
+
+
+def spectrum_band(f: np.ndarray, rate_hz: float, wheel_hz: float) -> np.ndarray:
+    hi = min(SPEC_BAND_HZ[1], 0.8 * rate_hz / 2)
+    band = (f >= SPEC_BAND_HZ[0]) & (f <= hi)
+    res = 1.0 / SPEC_SEG_S
+    for h in range(1, 40):
+        band &= np.abs(f - h * wheel_hz) > 1.5 * res
+    return band
+
+
+def spectral_z(meas: list, model: list, k_meas: int, k_model: int, band) -> np.ndarray:
+    """z of the log ratio of two spectra (each the mean of k periodograms: ln has variance
+    about 1/k), over the band, after the model's scale g^2 and white floor N0 are fitted
+    (non-negative least squares, relative weights)."""
+    from scipy.optimize import nnls
+    pm, ps = np.concatenate([m[b] for m, b in zip(meas, band)]), np.concatenate(
+        [s[b] for s, b in zip(model, band)])
+    if len(pm) == 0:
+        return np.zeros(0)
+    w = 1.0 / pm
+    A = np.column_stack([ps * w, w])
+    c, _ = nnls(A, np.ones_like(pm))
+    pmod = A @ c / w
+    sd = math.sqrt(1.0 / max(k_meas, 1) + 1.0 / max(k_model, 1))
+    return np.log(pm / np.maximum(pmod, 1e-300)) / sd
