@@ -216,20 +216,23 @@ def _per_channel(v, k: int, name: str) -> np.ndarray:
     return a[:k].copy()
 
 
-def _runs(t: np.ndarray) -> list[tuple[int, int]]:
-    """[a, b) index ranges of t without a gap (a step over 1.5 x the median step)."""
-    if len(t) < 2:
-        return [(0, len(t))]
-    d = np.diff(t)
-    cut = np.flatnonzero(d > 1.5 * np.median(d)) + 1
-    edges = np.concatenate([[0], cut, [len(t)]])
+def _runs(pass_of: np.ndarray | None, n: int) -> list[tuple[int, int]]:
+    """[a, b) index ranges of the pass records: one per block of equal pass_of values (one
+    record when pass_of is None)."""
+    if pass_of is None:
+        return [(0, n)]
+    p = np.asarray(pass_of)
+    if len(p) != n:
+        raise ValueError(f"measure: pass_of has {len(p)} values for {n} samples")
+    edges = np.concatenate([[0], np.flatnonzero(p[1:] != p[:-1]) + 1, [n]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 def measure(t_sim, f_sim, spec: MeasureSpec, rng: np.random.Generator,
-            truth: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The forward chain for making datasets: each gap-free run of t_sim is one pass
-    record (the amplifier is reset at its start, t0).  On the DAQ grid t0 + j/daq_rate
+            truth: dict | None = None, pass_of=None) -> tuple[np.ndarray, np.ndarray]:
+    """The forward chain for making datasets: the input is one pass record, or one per
+    block of equal values of pass_of (an array beside t_sim); the amplifier is reset at
+    each record's start, t0.  On the DAQ grid t0 + j/daq_rate
     (to the run's end): the force (linear interpolation of f_sim), + the pass's offset +
     rate x (t - t0), + white ADC noise of sd noise_sd_N / |h|_2; then the FIR (zero
     delay; the stream continues beyond the run for the filter's half length, the force
@@ -251,7 +254,9 @@ def measure(t_sim, f_sim, spec: MeasureSpec, rng: np.random.Generator,
     sd = _per_channel(spec.noise_sd_N, k, "noise_sd_N")
     adc_sd = sd / fir.noise_gain()
     rate = _per_channel(spec.drift_rate_N_per_s, k, "drift_rate_N_per_s")
-    runs = _runs(t_sim)
+    runs = _runs(pass_of, len(t_sim))
+    if np.any(np.diff(t_sim) <= 0):
+        raise ValueError("measure: t_sim must rise strictly")
     if spec.offset_N is not None:
         offs = np.asarray(spec.offset_N, float).reshape(len(runs), -1)
         offs = np.column_stack([_per_channel(o, k, "offset_N") for o in offs]).T
