@@ -198,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     identify.register(sub)
     from . import cosim
     cosim.register(sub)
+    from .gap import make as gapmake
+    gapmake.register(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)
