@@ -67,6 +67,11 @@ MIN_AIR_SAMPLES = 16
 # anti-alias filter's half length and a few samples of travel (docs/gapdata.md).
 AIR_MARGIN_MM = 1.0
 AIR_MARGIN_SAMPLES = 3
+# An LCM log may lose datagrams on their way to lcm-logger (docs/cosim.md): a pass that lost
+# at most this fraction of its steps, in runs no longer than LOG_LOST_RUN, has them filled in
+# by linear interpolation (and says so in the meta's sampling.sensor); more is refused.
+LOG_LOST_FRACTION = 0.05
+LOG_LOST_RUN = 100
 # A pass has contact when the median force over the contact span exceeds the air level
 # by this many noise standard deviations.
 CONTACT_SIGMAS = 3.0
@@ -435,7 +440,7 @@ def _validate(ds: Dataset, data_path: Path, meta_path: Path, lines: dict[int, np
         if prev_end is not None:
             gap = t[0] - prev_end - dt
             rs = meta["passes"].get("return_stroke_s")
-            if gap < -tol:
+            if t[0] <= prev_end:
                 raise DatasetError(data_path, f"starts at t_s = {t[0]:.9g}, before pass {k - 1} "
                                    f"ends ({prev_end:.9g}): passes out of order", k, int(ln[0]))
             if rs is not None and abs(gap - rs) > 2 * dt + 1e-3 * rs + tol:
@@ -505,10 +510,13 @@ def _passes_from_column(path: Path, cols: dict[str, np.ndarray], lineno: np.ndar
     bad = np.flatnonzero((d < 0) | (d > 1))
     if len(bad):
         r = int(bad[0]) + 1
-        what = (f"pass {p[r]} after pass {p[r - 1]}: passes out of order (each pass one block, "
-                "1, 2, ..., N)") if d[r - 1] < 0 else (
-                f"pass {p[r]} after pass {p[r - 1]}: pass {p[r - 1] + 1} is missing (passes must "
-                "be 1, 2, ..., N)")
+        skipped = int(p[r - 1]) + 1
+        if d[r - 1] < 0 or skipped in set(p[r:].tolist()):
+            what = (f"pass {p[r]} after pass {p[r - 1]}: passes out of order (each pass one "
+                    "block, 1, 2, ..., N)")
+        else:
+            what = (f"pass {p[r]} after pass {p[r - 1]}: pass {skipped} is missing (passes "
+                    "must be 1, 2, ..., N)")
         raise DatasetError(path, what, int(p[r]), int(lineno[r]))
     starts = np.concatenate([[0], np.flatnonzero(d) + 1, [len(p)]])
     return [(int(p[a]), np.arange(a, b)) for a, b in zip(starts[:-1], starts[1:])]
@@ -688,8 +696,9 @@ def read_simrun(folder: Path) -> Dataset:
 def read_lcmlog(log: Path) -> Dataset:
     """An LCM log of ./grind cosim (the file, or the run folder holding cosim.lcmlog); the
     configuration from the run folder's summary.json.  Every step of each segment (pass)
-    must be in the log: axis_state_t (cmd_y_m, the commanded Y) and process_force_t
-    (out[OUT_FY], out[OUT_FZ], the filtered machine-frame force), joined on the step."""
+    must be in the log, but for a few the logger lost (LOG_LOST_FRACTION, filled in):
+    axis_state_t (cmd_y_m, the commanded Y) and process_force_t (out[OUT_FY], out[OUT_FZ],
+    the filtered machine-frame force), joined on the step."""
     from .. import lcmlog
     folder = log.parent
     summ, cfg, sp = _run_config(folder, "the configuration of the run (./grind cosim writes "
@@ -725,23 +734,33 @@ def read_lcmlog(log: Path) -> Dataset:
     segs = sorted(set(seg.tolist()))
     strokes = summ["passes"]
     per_pass, lines = [], {}
+    filled: list[int] = []
     for i, s0 in enumerate(segs):
         sel = steps[seg == s0]
-        want = strokes[i]["steps"] if i < len(strokes) and _is_num(strokes[i].get("steps")) else None
-        span_steps = int(sel[-1] - sel[0] + 1)
-        missing = (want - len(sel)) if want is not None else span_steps - len(sel)
-        if missing > 0 or sel[0] != s0:
-            raise DatasetError(log, f"{missing if missing > 0 else int(sel[0] - s0)} of its "
-                               f"{want if want is not None else span_steps} steps are missing "
-                               "from the log (every step is needed for an even sampling)"
+        want = (int(strokes[i]["steps"]) if i < len(strokes) and _is_num(strokes[i].get("steps"))
+                else int(sel[-1] - s0 + 1))
+        full = np.arange(s0, s0 + want)
+        have = np.isin(full, sel)
+        missing = int(want - have.sum())
+        runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[1], have.astype(int), [1]]))))
+        longest = int(runs[::2].max()) if missing else 0
+        if missing > max(1, LOG_LOST_FRACTION * want) or longest > LOG_LOST_RUN:
+            raise DatasetError(log, f"{missing} of its {want} steps are missing from the log "
+                               f"(the longest gap {longest} steps; at most "
+                               f"{LOG_LOST_FRACTION:.0%} and runs of {LOG_LOST_RUN} are filled in)"
                                + (f"; {ev.truncated}" if ev.truncated else ""), i + 1)
-        per_pass.append((sel * dt, np.array([axis[s][1] for s in sel]) * 1e3,
-                         np.array([force[s][1] for s in sel]),
-                         np.array([force[s][2] for s in sel])))
-        lines[i + 1] = sel               # "line" numbers of a log are its steps
+        ys = np.array([axis[s][1] for s in sel]) * 1e3
+        fy = np.array([force[s][1] for s in sel])
+        fz = np.array([force[s][2] for s in sel])
+        if missing:
+            ys, fy, fz = (np.interp(full, sel, v) for v in (ys, fy, fz))
+        filled.append(missing)
+        per_pass.append((full * dt, ys, fy, fz))
+        lines[i + 1] = full              # "line" numbers of a log are its steps
     sensor = ("simulated: ./grind cosim LCM log, process_force_t.out[] machine-frame force of "
               "the workpiece on the wheel (fn_N = out[OUT_FZ], ft_N = -spin * out[OUT_FY]), "
-              "every step")
+              "every step" + ("; steps the logger lost, per pass " + str(filled)
+                              + ", filled in by linear interpolation" if any(filled) else ""))
     name = folder.name if log.name == "cosim.lcmlog" else log.stem
     return _derived(log, "lcmlog", name, summ, cfg, sp, 1.0 / dt, sensor, per_pass, lines, log)
 
