@@ -837,3 +837,63 @@ def test_lcmlog_equals_its_forces_csv(tmp_path):
 
 for _m in cosim_marks(300):
     test_lcmlog_equals_its_forces_csv = _m(test_lcmlog_equals_its_forces_csv)
+
+
+def test_make_hands_grit_and_the_return_stroke_to_the_simulator(tmp_path):
+    """simulate gets grit and return_stroke_s = R + 2 x 0.25 s when its signature takes
+    them; a simulator that spaces its passes so gives records with no clock warning, one
+    that takes no grit is refused unless --grit-sigma 0."""
+    seen = {}
+
+    def spaced(meta, effects=None, *, grit=None, return_stroke_s=None):
+        seen.update(grit=grit, return_stroke_s=return_stroke_s)
+        recs = stub_simulate(meta, effects or {}, grit)
+        t_end = recs[0]["t_s"][-1]
+        for r in recs[1:]:                       # stroke end to next stroke start: the value
+            r["t_s"] = r["t_s"] - r["t_s"][0] + t_end + (r["t_s"][1] - r["t_s"][0]) + return_stroke_s
+            t_end = r["t_s"][-1]
+        return recs
+
+    e = make.make(tmp_path / "a", "none", {}, infeed_mm=0.01, table_speed_m_per_min=10,
+                  wheel_rpm=1322, passes=3, return_stroke_s=1.5, seed=1, grit_sigma=0.08,
+                  simulate=spaced)
+    assert seen["return_stroke_s"] == pytest.approx(2.0)
+    assert seen["grit"]["sigma"] == 0.08 and seen["grit"]["tau_s"] == 2e-4
+    assert e["warnings"] == [] and e["reality"]["grit_sigma"] == 0.08
+    assert max(e["clock_shift_s"]) - min(e["clock_shift_s"]) < 0.05
+
+    def no_grit(meta, effects=None):
+        return stub_simulate(meta, effects or {}, {"sigma": 0.0, "seed": 1})
+
+    with pytest.raises(make.MakeError, match="takes no grit.*--grit-sigma 0"):
+        make.make(tmp_path / "b", "none", {}, infeed_mm=0.01, table_speed_m_per_min=10,
+                  wheel_rpm=1322, passes=2, seed=1, grit_sigma=0.08, simulate=no_grit)
+    assert not (tmp_path / "b").exists()
+    e = make.make(tmp_path / "b", "none", {}, infeed_mm=0.01, table_speed_m_per_min=10,
+                  wheel_rpm=1322, passes=2, seed=1, grit_sigma=0.0, simulate=no_grit)
+    assert e["warnings"] and "not spaced as the dataset's clock" in e["warnings"][0]
+
+
+@needs_lib
+def test_gap_make_with_the_library(tmp_path):
+    """./grind gap-make end to end with model.simulate (the library; grit off until it
+    lands there): the dataset reads back and clean recovers what was drawn."""
+    out = tmp_path / "real"
+    r = grind_cli("gap-make", "--effect", "none", "--infeed-mm", "0.01",
+                  "--table-speed-m-per-min", "10", "--wheel-rpm", "1322", "--passes", "2",
+                  "--seed", "3", "--grit-sigma", "0", "--spikes", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    ds = dataset.read(out)
+    lab = json.loads((out / "labels.json").read_text())["datasets"]["real"]
+    art = lab["artefacts"]
+    found = []
+    for cp in chain.clean(ds):
+        for ch in ("fn", "ft"):
+            rep = cp.channel(ch)
+            assert abs(rep.offset_N - art["drift"][ch]["offset_N"][cp.index - 1]) < 4 * rep.offset_se_N + 1e-3
+            assert abs(rep.rate_N_per_s - art["drift"][ch]["rate_N_per_s"]) < 4 * rep.rate_se_N_per_s
+            assert rep.noise_sd_N == pytest.approx(art["noise_sd_N"][ch], rel=0.12)
+        found += [round(s.t_s, 4) for s in cp.fn.spikes]
+        # the force under the wheel is the simulation's: near eq. 13 less the machine's give
+        assert 0.5 * lab["mean_fn_N"] < np.median(cp.fn_N[cp.contact]) < 1.5 * lab["mean_fn_N"]
+    assert sorted(found) == sorted(round(s["t_s"], 4) for s in art["spikes"])

@@ -7,8 +7,9 @@ none), made with this project's simulator and the measurement chain of chain.mea
      the seed unless --rate-hz; the FIR of 20 x decimation + 1 taps, Hamming, cut-off at
      the record's Nyquist frequency, zero delay);
   2. grindtools.gap.model.simulate(meta, effects={NAME: {KEY: VALUE}} ({} for "none"),
-     grit={"sigma": s, "tau_s": 2e-4, "seed": n}) gives each pass's force at the
-     simulator's step (t_s on its campaign clock, y_mm, fn_N, ft_N);
+     grit={"sigma": s, "tau_s": 2e-4, "seed": n}, return_stroke_s=R + 2 x 0.25 s) gives
+     each pass's force at the simulator's step (t_s on its campaign clock, y_mm, fn_N,
+     ft_N; grit and return_stroke_s as far as its signature takes them: sim_arguments);
   3. each pass record spans the contact plus 0.25 s of air on either side (the wheel's
      half chord at the infeed plus the travel in 0.25 s, as the shared records), the force
      zero where the simulation has none (air), and goes through chain.measure: white noise
@@ -161,6 +162,32 @@ def default_simulate() -> Callable:
     return model.simulate
 
 
+def sim_arguments(sim: Callable, grit: dict, meta: dict) -> dict[str, Any]:
+    """The keyword arguments for simulate beyond meta and effects, as far as its signature
+    takes them: grit (refused with a clear message when it takes none and sigma > 0), and
+    the return stroke the simulation needs for the records' clock, return_stroke_s: the
+    time from one stroke's last step to the next's first, R + 2 x AIR_S (a record's air
+    on either side of the contact is on the workpiece-free ends of the simulated stroke
+    too, within the few millimetres of the strokes' overrun)."""
+    import inspect
+    try:
+        params = inspect.signature(sim).parameters
+    except (TypeError, ValueError):
+        params = {}
+    takes = lambda name: name in params or any(
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    kw: dict[str, Any] = {}
+    if grit["sigma"] > 0:
+        if not takes("grit"):
+            raise MakeError("model.simulate takes no grit yet (the grit noise is not in this "
+                            "build): --grit-sigma 0 makes the dataset without it")
+        kw["grit"] = grit
+    rs = meta["passes"]["return_stroke_s"]
+    if rs is not None and takes("return_stroke_s"):
+        kw["return_stroke_s"] = float(rs) + 2 * AIR_S
+    return kw
+
+
 def make(out: Path, effect: str, params: dict[str, Any], *, infeed_mm: float,
          table_speed_m_per_min: float, wheel_rpm: float, passes: int = 1,
          return_stroke_s: float | None = 2.0, seed: int = 1, rate_hz: float | None = None,
@@ -208,8 +235,9 @@ def make(out: Path, effect: str, params: dict[str, Any], *, infeed_mm: float,
     effects = {} if effect == "none" else {effect: dict(params)}
     grit = {"sigma": sigma, "tau_s": GRIT_TAU_S, "seed": grit_seed}
     sim = simulate or default_simulate()
+    kw = sim_arguments(sim, grit, meta)
     try:
-        recs = sim(meta, effects=effects, grit=grit)
+        recs = sim(meta, effects=effects, **kw)
     except (ValueError, RuntimeError) as e:       # the simulator refused the effect or values
         raise MakeError(f"model.simulate: {e}") from None
     sims = _sim_passes(recs, int(passes))
@@ -265,6 +293,18 @@ def make(out: Path, effect: str, params: dict[str, Any], *, infeed_mm: float,
                                "fn_N": round(s["size_N"][0], 2), "ft_N": round(s["size_N"][1], 2)})
         t_next = float(tr[-1] + shift) + 1.0 / rate + (return_stroke_s or 0.0)
     table = np.vstack(rows)
+    # the simulator's time between leaving the work in one pass and touching it in the next
+    cut = [d["t_s"][d["fn_N"] > 1e-3 * max(1.0, float(np.max(d["fn_N"])))] for d in sims]
+    sim_gaps = [float(b[0] - a[-1]) for a, b in zip(cut[:-1], cut[1:]) if len(a) and len(b)]
+    spread = (max(shifts) - min(shifts)) if shifts else 0.0
+    warnings = []
+    if spread > 0.05:
+        warnings.append(
+            f"the simulated passes are not spaced as the dataset's clock says: their shifts "
+            f"onto it differ by {spread:.3g} s (the simulator's contact gaps "
+            + ", ".join(f"{g:.3g}" for g in sim_gaps) + f" s, the dataset's "
+            f"{(return_stroke_s or 0) + 2 * AIR_S:.3g} s): what evolves between passes "
+            "(thermal growth, droop) recovered for the simulator's gaps")
     entry = {
         "name": name, "effect": effect, "params": dict(params),
         "operating_point": {"a": float(infeed_mm), "Vw": float(table_speed_m_per_min),
@@ -280,6 +320,8 @@ def make(out: Path, effect: str, params: dict[str, Any], *, infeed_mm: float,
             "spikes": sorted(spikes_out, key=lambda s: s["t_s"]),
         },
         "clock_shift_s": [round(s, 9) for s in shifts],
+        "sim_contact_gaps_s": [round(g, 6) for g in sim_gaps],
+        "warnings": warnings,
         "seed": int(seed), "generator": GENERATOR,
     }
 
@@ -363,6 +405,8 @@ def cmd_gap_make(args: argparse.Namespace) -> int:
                  return_stroke_s=args.return_stroke_s, seed=args.seed, rate_hz=args.rate_hz,
                  grit_sigma=args.grit_sigma, noise_pct=args.noise_pct, spikes=args.spikes,
                  labels=Path(args.labels) if args.labels else None)
+    for w in entry["warnings"]:
+        print(f"gap-make: warning: {w}", file=sys.stderr)
     if not args.quiet:
         a = entry["artefacts"]
         print(f"gap-make: {args.out}/ ({entry['n_passes']} pass{'es' if entry['n_passes'] > 1 else ''}, "
