@@ -29,7 +29,7 @@ from typing import Sequence
 import numpy as np
 from scipy import ndimage, signal
 
-from .dataset import Dataset, masks, robust_sd
+from .dataset import Dataset, masks, robust_sd, span
 
 # ---- the anti-alias filter ------------------------------------------------------------------
 
@@ -444,7 +444,6 @@ def clean(ds: Dataset) -> list[CleanPass]:
                 noise = robust_sd(x[air]) if air.sum() >= 16 else 0.0
                 series[ch] = x.copy()
                 reps[ch] = ChannelReport(0.0, 0.0, 0.0, 0.0, noise, int(air.sum()), [])
-        from .dataset import span
         sp = span(ds.meta, rec.index)
         out.append(CleanPass(rec.index, rec.t_s, rec.y_mm, series["fn"], series["ft"],
                              rec.z_mm, float(rec.t_s[0]), air, contact, sp.contact_mm,

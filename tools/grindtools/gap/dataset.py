@@ -408,8 +408,9 @@ def robust_sd(x: np.ndarray) -> float:
 # ---- validation shared by the three kinds --------------------------------------------------
 
 def _validate(ds: Dataset, data_path: Path, meta_path: Path, lines: dict[int, np.ndarray],
-              require_air: bool) -> None:
+              require_air: bool, line_word: str = "line") -> None:
     meta, rate = ds.meta, ds.rate_hz
+    lw = line_word
     n_meta = int(meta["passes"]["n_passes"])
     if len(ds.passes) != n_meta:
         raise DatasetError(data_path, f"{meta_path.name} says passes.n_passes = {n_meta} but "
@@ -430,23 +431,23 @@ def _validate(ds: Dataset, data_path: Path, meta_path: Path, lines: dict[int, np
         if len(bad):
             i = int(bad[0]) + 1
             raise DatasetError(data_path, f"t_s = {t[i]:.9g} after {t[i - 1]:.9g}: time must "
-                               "increase within a pass", k, int(ln[i]))
+                               "increase within a pass", k, int(ln[i]), lw)
         bad = np.flatnonzero(np.abs(d - dt) > tol)
         if len(bad):
             i = int(bad[0]) + 1
             raise DatasetError(data_path, f"time step {d[i - 1]:.6g} s (t_s = {t[i - 1]:.9g} to "
                                f"{t[i]:.9g}), but sampling.rate_Hz = {rate:g} in "
-                               f"{meta_path.name} says {dt:.6g} s", k, int(ln[i]))
+                               f"{meta_path.name} says {dt:.6g} s", k, int(ln[i]), lw)
         if prev_end is not None:
             gap = t[0] - prev_end - dt
             rs = meta["passes"].get("return_stroke_s")
             if t[0] <= prev_end:
                 raise DatasetError(data_path, f"starts at t_s = {t[0]:.9g}, before pass {k - 1} "
-                                   f"ends ({prev_end:.9g}): passes out of order", k, int(ln[0]))
+                                   f"ends ({prev_end:.9g}): passes out of order", k, int(ln[0]), lw)
             if rs is not None and abs(gap - rs) > 2 * dt + 1e-3 * rs + tol:
                 raise DatasetError(data_path, f"starts {gap:.6g} s after pass {k - 1} ends, but "
                                    f"passes.return_stroke_s = {rs:g} in {meta_path.name}",
-                                   k, int(ln[0]))
+                                   k, int(ln[0]), lw)
         prev_end = t[-1]
         # table speed and direction
         slope = float(np.polyfit(t - t[0], rec.y_mm, 1)[0])
@@ -477,19 +478,19 @@ def _validate(ds: Dataset, data_path: Path, meta_path: Path, lines: dict[int, np
                         f"{sp.margin_mm:.3g} mm), at least {need} needed; the record {edge} at "
                         f"y = {(lo if side == 'before' else hi):.6g} mm", k)
         air = before | after
-        for ch, f in (("fn_N", rec.fn_N),):
-            if int(contact.sum()) == 0:
-                raise DatasetError(data_path, "no sample with the wheel over the workpiece", k)
-            base = float(np.median(f[air])) if air.any() else 0.0
-            noise = robust_sd(f[before] - np.median(f[before])) if before.sum() >= need else 0.0
-            level = float(np.median(f[contact])) - base
-            thr = CONTACT_SIGMAS * noise if noise > 0 else 1e-6
-            if not level > thr:
-                raise DatasetError(data_path, f"no contact: the median {ch} with the wheel over "
-                                   f"the workpiece ({sp.contact_mm[0]:.4g} < y < "
-                                   f"{sp.contact_mm[1]:.4g} mm) is {level:.3g} N above the air "
-                                   f"level, not above the noise ({CONTACT_SIGMAS:g} x "
-                                   f"{noise:.3g} N)", k)
+        f = rec.fn_N
+        if int(contact.sum()) == 0:
+            raise DatasetError(data_path, "no sample with the wheel over the workpiece", k)
+        base = float(np.median(f[air])) if air.any() else 0.0
+        noise = robust_sd(f[before]) if before.sum() >= need else 0.0
+        level = float(np.median(f[contact])) - base
+        thr = CONTACT_SIGMAS * noise if noise > 0 else 1e-6
+        if not level > thr:
+            raise DatasetError(data_path, f"no contact: the median fn_N with the wheel over "
+                               f"the workpiece ({sp.contact_mm[0]:.4g} < y < "
+                               f"{sp.contact_mm[1]:.4g} mm) is {level:.3g} N above the air "
+                               f"level, not above the noise ({CONTACT_SIGMAS:g} x "
+                               f"{noise:.3g} N)", k)
 
 
 def _passes_from_column(path: Path, cols: dict[str, np.ndarray], lineno: np.ndarray,
@@ -653,7 +654,7 @@ def _to_dataset_frame(y_machine_mm: np.ndarray, direction: int, L: float) -> np.
 
 def _derived(path: Path, kind: str, name: str, summ: dict, cfg: dict, sp: Path, rate: float,
              sensor: str, per_pass: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-             lines: dict[int, np.ndarray], data_path: Path) -> Dataset:
+             lines: dict[int, np.ndarray], data_path: Path, line_word: str = "line") -> Dataset:
     strokes = summ["passes"]
     if len(per_pass) != len(strokes):
         raise DatasetError(data_path, f"{len(per_pass)} passes in the data, {sp.name} lists "
@@ -669,7 +670,7 @@ def _derived(path: Path, kind: str, name: str, summ: dict, cfg: dict, sp: Path, 
         passes.append(PassRecord(i + 1, t, _to_dataset_frame(y, int(s["direction"]), L),
                                  fz.copy(), -spin * fy, -float(s.get("depth_mm") or 0.0)))
     ds = Dataset(path, name, kind, meta, rate, passes)
-    _validate(ds, data_path, sp, lines, require_air=False)
+    _validate(ds, data_path, sp, lines, require_air=False, line_word=line_word)
     return ds
 
 
@@ -762,7 +763,8 @@ def read_lcmlog(log: Path) -> Dataset:
               "every step" + ("; steps the logger lost, per pass " + str(filled)
                               + ", filled in by linear interpolation" if any(filled) else ""))
     name = folder.name if log.name == "cosim.lcmlog" else log.stem
-    return _derived(log, "lcmlog", name, summ, cfg, sp, 1.0 / dt, sensor, per_pass, lines, log)
+    return _derived(log, "lcmlog", name, summ, cfg, sp, 1.0 / dt, sensor, per_pass, lines, log,
+                    "step")
 
 
 # ---- the one entry point -----------------------------------------------------------------------
