@@ -200,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     cosim.register(sub)
     from .gap import cli as gapcli
     gapcli.register(sub)
+    from .gap import make as gapmake
+    gapmake.register(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)
