@@ -12,6 +12,7 @@ set(GRIND_SOURCES
   src/loop.c
   src/effect.c
   src/source.c
+  src/run.c          # a setpoint source run offline through the closed loop (grind/source.h)
   src/identify.c
   src/runconf.c      # the co-simulation's run configuration file (grind/runconf.h)
   # machine dynamics (see the block "Machine dynamics" below)

@@ -461,6 +461,51 @@ int grind_runconf_passes(const grind_runconf* c, grind_pass** passes, int* n, ch
   return GRIND_OK;
 }
 
+/* One number of a return.* key (1 when absent, *out unchanged): finite and above lo (or
+ * at least lo when lo_closed), else refused naming the key, the value and `allowed`. */
+static int return_number(const grind_runconf* c, const char* key, double lo, int lo_closed,
+                         const char* allowed, double* out, char* err, size_t errsz) {
+  const grind_runconf_kv* kv;
+  int rc = single(c, key, &kv, err, errsz);
+  if (rc < 0) return rc;
+  if (!kv) return 1;
+  double v;
+  if (grind_runconf_double_list(kv->value, &v, 1) != 1 || !isfinite(v) ||
+      !(lo_closed ? v >= lo : v > lo))
+    return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: %s = " VAL_FMT ": allowed: %s", c->path,
+                      kv->line, key, VAL_ARG(kv->value), allowed);
+  *out = v;
+  return 0;
+}
+
+int grind_runconf_return(const grind_runconf* c, grind_return* r, char* err, size_t errsz) {
+  if (!c || !r) return grind_fail(err, errsz, GRIND_EINVAL, "grind_runconf_return: NULL argument");
+  for (int j = 0; j < c->n; j++) {   /* a typo would silently drop the return */
+    const char* k = c->kv[j].key;
+    if (!strncmp(k, "return.", 7) && strcmp(k, "return.time_s") && strcmp(k, "return.clear_z_m"))
+      return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: %s: not a key of the return between "
+                        "strokes; allowed: return.time_s, return.clear_z_m", c->path,
+                        c->kv[j].line, k);
+  }
+  grind_return v = {0, 0};
+  int rc = return_number(c, "return.time_s", 0, 1, "one finite number >= 0 (s: the time from "
+                         "the end of a stroke to the start of the next; 0: no return)",
+                         &v.time_s, err, errsz);
+  if (rc < 0) return rc;
+  rc = return_number(c, "return.clear_z_m", 0, 0, "one finite number > 0 (m: the Z of the "
+                     "wheel's lowest point above the top face while the table returns)",
+                     &v.clear_z_m, err, errsz);
+  if (rc < 0) return rc;
+  if (v.time_s > 0 && rc == 1) {
+    const grind_runconf_kv* kv = grind_runconf_nth(c, "return.time_s", 0);
+    return grind_fail(err, errsz, GRIND_EINVAL, "%s: return.clear_z_m missing: return.time_s "
+                      "= '%s' (line %d) needs it: one finite number > 0 (m)", c->path,
+                      kv->value, kv->line);
+  }
+  *r = v;
+  return GRIND_OK;
+}
+
 /* ---- structure ---------------------------------------------------------------------- */
 
 /* What a spec points to while it is made; freed together. */
@@ -693,6 +738,14 @@ int grind_runconf_source_make(const grind_runconf* c, const grind_model* m,
     if (grind_runconf_count(c, "pass") > 0)
       return grind_fail(err, errsz, GRIND_EINVAL, "%s: both 'pass' and 'pose' lines: allowed: "
                         "a programme of passes or a table of poses", c->path);
+    grind_return ret;
+    if ((rc = grind_runconf_return(c, &ret, err, errsz)) < 0) return rc;
+    if (ret.time_s > 0) {
+      const grind_runconf_kv* kv = grind_runconf_nth(c, "return.time_s", 0);
+      return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: return.time_s = '%s' with 'pose' "
+                        "lines: allowed: a return between strokes only with a programme of "
+                        "passes (a table's poses are all given)", c->path, kv->line, kv->value);
+    }
     double datum = 0;
     if ((rc = conf_double(c, "source.datum_z_m", &datum, 0, err, errsz)) < 0) return rc;
     if ((rc = table_poses(c, out, np, err, errsz)) < 0) {
@@ -703,12 +756,21 @@ int grind_runconf_source_make(const grind_runconf* c, const grind_model* m,
     out->src = grind_table_source_as_source(&out->table);
     return GRIND_OK;
   }
+  grind_return ret;
+  if ((rc = grind_runconf_return(c, &ret, err, errsz)) < 0) return rc;
   grind_pass* passes = NULL;
   int n = 0;
   if ((rc = grind_runconf_passes(c, &passes, &n, err, errsz)) < 0) return rc;
-  rc = grind_programme_source_make(&out->programme, m, passes, n, err, errsz);
+  char e2[512];
+  rc = grind_programme_source_make_returns(&out->programme, m, passes, n, &ret, e2, sizeof e2);
   free(passes);
-  if (rc < 0) return rc;
+  if (rc < 0) {   /* said at the line of the key it names (return.time_s or .clear_z_m) */
+    const char* key = !strncmp(e2, "return.clear_z_m", 16) ? "return.clear_z_m"
+                      : !strncmp(e2, "return.time_s", 13) ? "return.time_s" : NULL;
+    const grind_runconf_kv* kv = key ? grind_runconf_nth(c, key, 0) : NULL;
+    if (kv) return grind_fail(err, errsz, rc, "%s:%d: %s", c->path, kv->line, e2);
+    return grind_fail(err, errsz, rc, "%s: %s", c->path, e2);
+  }
   out->src = grind_programme_source_as_source(&out->programme);
   return GRIND_OK;
 }

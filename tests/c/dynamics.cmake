@@ -48,3 +48,6 @@ grind_loop_test(loop_servo test_servo)
 grind_loop_test(loop_effects test_effects)
 # Setpoint sources: the programme's poses, times, segments and paths bit for bit.
 grind_loop_test(loop_source test_source)
+# The return between strokes: its segments, poses and clock, refusals, and the effects'
+# states over it against their closed forms (thermal decay, droop recovery, wear kept).
+grind_loop_test(loop_returns test_returns)

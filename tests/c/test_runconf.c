@@ -14,6 +14,11 @@
  *              and key
  *   passes:    the programme in order; errors name the line
  *   structure: none/absent, modal, dense, sparse made; errors name the key
+ *   return:    return.time_s and return.clear_z_m bit-exact into the programme source,
+ *              0 or absent: none; bad values (negative, NaN, inf, not a number, two, a
+ *              missing clearance, a repeat, an unknown return.* key, a clearance under a
+ *              stroke, a return too short, a return with a table) refused naming the
+ *              file:line, the key, the value and what is allowed
  */
 #include <math.h>
 #include <stdint.h>
@@ -495,6 +500,89 @@ static void test_source(void) {
   grind_runconf_free(&c);
 }
 
+/* The source's return (return.time_s, return.clear_z_m) made, or refused with a message
+ * holding a and b. */
+static void return_refused(const char* text, const char* a, const char* b) {
+  grind_runconf c;
+  grind_model m;
+  grind_runconf_source rs;
+  CHECK(grind_runconf_parse(&c, text, strlen(text), "r.conf", err, sizeof err) == 0);
+  CHECK(grind_runconf_model(&c, &m, err, sizeof err) == 0);
+  err[0] = 0;
+  CHECK_EQ_INT(grind_runconf_source_make(&c, &m, &rs, err, sizeof err), GRIND_EINVAL);
+  if (!strstr(err, a) || !strstr(err, b)) {
+    fprintf(stderr, "    message: %s\n    wanted: '%s' and '%s'\n", err, a, b);
+    CHECK(0);
+  }
+  grind_runconf_free(&c);
+}
+
+#define PROG "pass = 0 -1e-5 0x1.5555555555555p-4 138 1\npass = 0 -2e-5 0x1.5555555555555p-4 138 1\n"
+
+static void test_return(void) {
+  grind_runconf c;
+  grind_model m;
+  grind_runconf_source rs;
+  grind_return r = {-1, -1};
+  /* absent: none */
+  CHECK(grind_runconf_parse(&c, PROG, strlen(PROG), "r.conf", err, sizeof err) == 0);
+  CHECK_EQ_INT(grind_runconf_return(&c, &r, err, sizeof err), GRIND_OK);
+  CHECK(r.time_s == 0 && r.clear_z_m == 0);
+  grind_runconf_free(&c);
+  /* 0.125 s at 1.0000000000000000208e-3 m, bit for bit, in the programme source */
+  const char* ok = PROG "return.time_s = 0x1p-3\nreturn.clear_z_m = 0x1.0624dd2f1a9fcp-10\n";
+  CHECK(grind_runconf_parse(&c, ok, strlen(ok), "r.conf", err, sizeof err) == 0);
+  CHECK(grind_runconf_model(&c, &m, err, sizeof err) == 0);
+  CHECK_EQ_INT(grind_runconf_source_make(&c, &m, &rs, err, sizeof err), GRIND_OK);
+  CHECK(same_bits(rs.programme.ret.time_s, 0x1p-3));
+  CHECK(same_bits(rs.programme.ret.clear_z_m, 0x1.0624dd2f1a9fcp-10));
+  CHECK_EQ_INT(rs.programme.return_steps, (int64_t)ceil(0.125 / m.cfg.dt_s));
+  CHECK_EQ_INT(rs.programme.first[1] - rs.programme.return_first[0],
+               rs.programme.return_steps);
+  CHECK_EQ_INT(rs.programme.first[2], rs.programme.return_first[1]);   /* none after the last */
+  grind_runconf_source_free(&rs);
+  grind_runconf_free(&c);
+  /* time_s = 0: the programme without a return (a clearance may be given or not) */
+  const char* zero = PROG "return.time_s = 0\n";
+  CHECK(grind_runconf_parse(&c, zero, strlen(zero), "r.conf", err, sizeof err) == 0);
+  CHECK_EQ_INT(grind_runconf_source_make(&c, &m, &rs, err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(rs.programme.return_steps, 0);
+  CHECK_EQ_INT(rs.programme.first[1], rs.programme.return_first[0]);
+  grind_runconf_source_free(&rs);
+  grind_runconf_free(&c);
+  /* bad values: the file:line, the key, the value and what is allowed */
+  return_refused(PROG "return.time_s = -1\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:3: return.time_s = '-1'", "allowed: one finite number >= 0");
+  return_refused(PROG "return.time_s = nan\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:3: return.time_s = 'nan'", "allowed: one finite number >= 0");
+  return_refused(PROG "return.time_s = inf\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:3: return.time_s = 'inf'", ">= 0");
+  return_refused(PROG "return.time_s = two\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:3: return.time_s = 'two'", "one finite number >= 0");
+  return_refused(PROG "return.time_s = 1 2\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:3: return.time_s = '1 2'", "one finite number");
+  return_refused(PROG "return.time_s = 1\nreturn.clear_z_m = -1e-3\n",
+                 "r.conf:4: return.clear_z_m = '-1e-3'", "allowed: one finite number > 0");
+  return_refused(PROG "return.time_s = 1\nreturn.clear_z_m = x\n",
+                 "r.conf:4: return.clear_z_m = 'x'", "> 0");
+  return_refused(PROG "return.time_s = 1\n", "return.clear_z_m missing",
+                 "return.time_s = '1' (line 3) needs it");
+  return_refused(PROG "return.time_s = 1\nreturn.time_s = 2\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:4: return.time_s given again", "allowed: once");
+  return_refused(PROG "return.time = 1\n", "r.conf:3: return.time: not a key",
+                 "allowed: return.time_s, return.clear_z_m");
+  /* what depends on the strokes: a clearance under a stroke, a return too short */
+  return_refused("pass = 0 2e-3 0x1.5555555555555p-4 138 1\n" PROG
+                 "return.time_s = 1\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:5: return.clear_z_m = 0.001", "above every stroke's depth (stroke 0");
+  return_refused(PROG "return.time_s = 1e-3\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:3: return.time_s = 0.001: the return after stroke 0 would move",
+                 "allowed: at most 10 mm a step");
+  /* a table of poses has no strokes to return between */
+  return_refused("pose = 0 0.001 -1e-5 138\nreturn.time_s = 1\nreturn.clear_z_m = 1e-3\n",
+                 "r.conf:2: return.time_s = '1' with 'pose' lines", "a programme of passes");
+}
+
 int main(int argc, char** argv) {
   const char* which = argc > 1 ? argv[1] : "all";
   if (!mkdtemp(dir)) {
@@ -514,5 +602,6 @@ int main(int argc, char** argv) {
   rmdir(dir);
   test_loop();
   test_source();
+  test_return();
   return check_status();
 }

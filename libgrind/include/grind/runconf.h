@@ -20,6 +20,10 @@
  * Keys (SI):
  *   cfg.<grind_config field>   one number each; absent ones keep grind_config_default
  *   pass = x_m z_m table_speed_m_per_s omega_rad_per_s direction     (one a stroke)
+ *   return.time_s = T            the return between strokes (grind_return, source.h): T s
+ *                                (>= 0; absent or 0: none) from the end of a stroke to the
+ *                                start of the next, the wheel lifted to
+ *   return.clear_z_m = Z         (> 0, required with T > 0) while the table goes back
  *   machine.kind = none | modal | dense | sparse   (absent: none, a rigid machine)
  *   machine.method = 0..3 (enum grind_dyn_method), machine.diverge_limit_m, machine.D (4)
  *   mode = body kind f_hz zeta mass_kg dir_y dir_z R_yy R_yz R_zy R_zz   (modal; repeats)
@@ -115,6 +119,13 @@ GRIND_API int grind_runconf_model(const grind_runconf* c, grind_model* m, char* 
 GRIND_API int grind_runconf_passes(const grind_runconf* c, grind_pass** passes, int* n,
                                    char* err, size_t errsz);
 
+/* The return between strokes (return.time_s, return.clear_z_m): {0, 0} when absent; each
+ * one finite number, time_s >= 0, clear_z_m > 0 and given when time_s > 0, no other
+ * return.* key.  What depends on the passes (grind_return_check) is checked by
+ * grind_runconf_source_make. */
+GRIND_API int grind_runconf_return(const grind_runconf* c, grind_return* r, char* err,
+                                   size_t errsz);
+
 /* The machine's structure (machine.*, mode, dense.*, sparse.*), made with grind_dyn_make
  * for the model's dt: *dyn (grind_dyn_free it), NULL when machine.kind is none or absent;
  * *diverge_limit_m the loop's divergence limit (machine.diverge_limit_m, default 1 mm,
@@ -131,7 +142,8 @@ GRIND_API int grind_runconf_loop(const grind_runconf* c, const grind_model* m,
                                  size_t errsz);
 
 /* The setpoint source (grind/source.h) the file describes: a table when it has "pose"
- * lines, else the programme of its "pass" lines.  src is ready to use until
+ * lines, else the programme of its "pass" lines with the return between them
+ * (grind_runconf_return; refused with "pose" lines).  src is ready to use until
  * grind_runconf_source_free. */
 typedef struct grind_runconf_source {
   grind_source src;
