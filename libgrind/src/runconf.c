@@ -191,6 +191,7 @@ void grind_runconf_delete(grind_runconf* c) {
 }
 
 size_t grind_sizeof_runconf_kv(void) { return sizeof(grind_runconf_kv); }
+size_t grind_sizeof_runconf_source(void) { return sizeof(grind_runconf_source); }
 
 const grind_runconf_kv* grind_runconf_nth(const grind_runconf* c, const char* key, int i) {
   if (!c || !key) return NULL;

@@ -43,7 +43,7 @@ SCRIPT = textwrap.dedent("""
                       restart_in_stroke=args["restart_in_stroke"], restart_delay_s=0.4,
                       fuzz=args["fuzz"], stall=args["stall"])
     steps = None if facts["records"] is None else int(facts["records"].shape[0])
-    total = sum(n for _, _, n, _ in facts["info"]["jobs"])
+    total = facts["info"]["total_steps"]
     same_surface = None
     if args["compare"] and facts["heights"] is not None:
         h0 = sim.run(cfg, progress=False).heights_m

@@ -90,7 +90,7 @@ SCRIPT = textwrap.dedent("""
            "notes": {n: [(t - t0, m) for t, m in v] for n, v in notes.items()},
            "beats": {n: [(t - t0, st) for t, st in v] for n, v in beats.items()},
            "nx": info["nx"], "ny": info["ny"],
-           "total": sum(n for _, _, n, _ in info["jobs"])}
+           "total": info["total_steps"]}
     print(json.dumps(out))
 """)
 

@@ -115,6 +115,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "cross_feed_mm": _num(0, 10000, lo_open=False),
         "x_start_mm": _num(0, 10000, lo_open=False),
         "alternate": BOOL,
+        "return_stroke_s": _num(0, 3600, lo_open=False),
+        "return_clearance_mm": _num(0, 100),
     },
     "output": {
         "record_every": _int(1),

@@ -329,10 +329,10 @@ def result_of(cfg: cfgmod.Config, facts: dict):
     info, rec_all = facts["info"], facts["records"]
     si, tau = info["si"], info["tau"]
     recorder = sim.Recorder(cfg, si, tau)
-    t, k = 0.0, 0
-    if len(rec_all) != sum(n for _, _, n, _ in info["jobs"]):
+    k = 0
+    if len(rec_all) != info["total_steps"]:
         raise CosimError(f"the dynamics daemon recorded {len(rec_all)} steps, the programme "
-                         f"has {sum(n for _, _, n, _ in info['jobs'])}")
+                         f"has {info['total_steps']}")
     ckpts = facts.get("checkpoints") or {}
     proc = native.Process(si, filter_tau_s=tau) if ckpts else None
 
@@ -343,21 +343,22 @@ def result_of(cfg: cfgmod.Config, facts: dict):
         return proc.heights()
 
     before = surface_before(0)
-    for i, (s, p, n, y0) in enumerate(info["jobs"]):
-        pr = recorder.add(s, y0, t, rec_all[k:k + n])
+    t_col = native.REC_COLS.index("t_s")
+    for i, ((s, p, n, y0), nret) in enumerate(zip(info["jobs"], info["returns"])):
+        pr = recorder.add(s, y0, float(rec_all[k, t_col]), rec_all[k:k + n])
+        recorder.add_return(pr, rec_all[k + n:k + n + nret])   # in the stroke's segment
         after = facts["heights"] if i + 1 == len(info["jobs"]) else surface_before(i + 1)
         if before is not None and after is not None:
             sim.stroke_surface(pr, s, y0, before, after, si, proc.model.wheel_cols)
         elif pr.window[1] > pr.window[0]:
             pr.means["actual_infeed_m"] = float("nan")   # a checkpoint is missing
         before = after
-        k += n
-        t += n * si["dt_s"]
+        k += n + nret
     if proc:
         proc.close()
     st = facts["status"]["grind-processd"]
     res = sim.Result(cfg, si, tau, info["ratio"], recorder.records(), recorder.passes, facts["heights"],
-                     st["removed_volume_m3"], list(st["warnings"]))
+                     st["removed_volume_m3"], list(st["warnings"]), info["return_time_s"])
     rc = native.RunConf.from_text(facts["conf_text"], sim.description_name(cfg))
     res._dyn = rc.structure(rc.model())        # owns what res.structure describes
     res.structure = sim.structure_of(cfg, res._dyn.handle if res._dyn else None)

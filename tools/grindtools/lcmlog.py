@@ -22,6 +22,11 @@ segment_start, numbered in order):
     wheel speed         omega_rad_per_s * 60 / (2 pi)
     nominal infeed      the stroke's depth -cmd_z_m less the deepest earlier stroke's at the
                         same x_m (0: a spark-out stroke)
+
+A stroke's segment also holds the return after it when the programme has one (the wheel
+lifted, return.time_s in run.conf): its steps with the wheel above the top face
+(cmd_z_m > 0) are not the stroke's when its depth and X are taken, and its zero forces
+are outside any steady window.
 """
 
 from __future__ import annotations
@@ -312,6 +317,9 @@ def read(path: Path, dt_s: float | None = None) -> Log:
     for p in all_passes:
         sel = steps[pidx == p]
         a_steps = np.array(sorted(s for s, r in axis.items() if r[0] == p), dtype=np.int64)
+        cutting = [s for s in a_steps if axis[s][2] <= 0]   # not a return's lifted steps
+        if cutting:
+            a_steps = np.array(cutting, dtype=np.int64)
         if len(a_steps):
             depth = -float(np.median([axis[s][2] for s in a_steps]))
             xkey = round(float(np.median([axis[s][3] for s in a_steps])), 7)

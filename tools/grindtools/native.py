@@ -102,6 +102,11 @@ class Pass(C.Structure):
                 ("omega_rad_per_s", C.c_double), ("direction", C.c_int)]
 
 
+class Return(C.Structure):
+    """grind_return (grind/source.h): the return between strokes."""
+    _fields_ = [("time_s", C.c_double), ("clear_z_m", C.c_double)]
+
+
 REC_COLS = ["t_s", "y_m", "z_m", "fn_N", "ft_N", "fx_N", "fy_N", "fz_N", "torque_Nm",
             "mrr_m3_per_s", "engaged_cells", "contact_deflection_m", "fn_raw_N", "ft_raw_N",
             "disp_y_m", "disp_z_m"]
@@ -143,6 +148,7 @@ def _load() -> C.CDLL:
         "grind_pass_y_start": (C.c_double, [P(Model), P(Pass)]),
         "grind_pass_run": (C.c_int64, [P(Model), P(State), P(Pass), C.c_int64, C.c_int64,
                                        C.c_double, P(C.c_double)]),
+        "grind_return_steps": (C.c_int64, [P(Model), P(Return)]),
         "grind_strerror": (C.c_char_p, [C.c_int]),
         "grind_sizeof_config": (C.c_size_t, []),
         "grind_sizeof_model": (C.c_size_t, []),
@@ -413,6 +419,11 @@ def _bind_loop() -> C.CDLL:
         L.grind_loop_run_pass.restype = C.c_int64
         L.grind_loop_run_pass.argtypes = [C.c_void_p, C.c_void_p, P(State), P(Pass), C.c_int64,
                                           C.c_int64, C.c_double, P(C.c_double)]
+        L.grind_source_run.restype = C.c_int64
+        L.grind_source_run.argtypes = [C.c_void_p, C.c_void_p, P(State), C.c_void_p, C.c_int64,
+                                       C.c_int64, P(C.c_double)]
+        L.grind_loop_effect_state.restype = P(C.c_double)
+        L.grind_loop_effect_state.argtypes = [C.c_void_p, C.c_void_p, C.c_char_p]
         L.grind_zbuffer_set_heights.restype = None
         L.grind_zbuffer_set_heights.argtypes = [P(Model), P(State), P(C.c_double)]
         L._loop_bound = True
@@ -462,6 +473,34 @@ class ClosedLoop:
         return rec
 
 
+    def run_source(self, src: "Source", k0: int, k1: int) -> np.ndarray:
+        """Steps k0..k1 of the run configuration's setpoint source through the loop
+        (grind_source_run: a rebase at each segment's first step, as the process daemon
+        does), one record row a step."""
+        rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
+        n = _bind_loop().grind_source_run(self._lm, self._ld, self.proc._state, src.ptr, k0, k1,
+                                          rec.ctypes.data_as(C.POINTER(C.c_double)))
+        if n < 0:
+            head = LoopDataHead.from_buffer(self._ld)
+            raise GrindError(f"closed loop stopped at t = {head.t_s:.6f} s (loop step "
+                             f"{head.step}): {lib().grind_strerror(int(n)).decode()}; "
+                             "the structure's displacement left machine.diverge_limit_mm or "
+                             "was not finite: the coupling went unstable")
+        if n != k1 - k0:
+            raise GrindError(f"the setpoint source ended at step {k0 + n}, before step {k1}")
+        return rec
+
+    def effect_state(self, name: str) -> np.ndarray | None:
+        """A copy of the changing state of the loop's effect `name` (its descriptor's state
+        as doubles: thermal's delta_m, droop's speed deficit, wear's removed volume ...),
+        None when the loop does not have it (grind_loop_effect_state)."""
+        p = _bind_loop().grind_loop_effect_state(self._lm, self._ld, name.encode())
+        if not p:
+            return None
+        nbytes = next(e.state_bytes for e in effects() if e.name == name)
+        return np.ctypeslib.as_array(p, shape=(nbytes // 8,)).copy()
+
+
 def set_heights(proc: Process, heights_m: np.ndarray) -> None:
     h = np.ascontiguousarray(heights_m, dtype=np.float64)
     assert h.shape == (proc.model.nx, proc.model.ny)
@@ -498,6 +537,11 @@ def _bind_runconf() -> C.CDLL:
             "grind_runconf_structure": (C.c_int, [H, P(Model), P(C.c_void_p), P(C.c_double),
                                                   C.c_char_p, C.c_size_t]),
             "grind_dyn_free": (None, [C.c_void_p]),
+            "grind_sizeof_runconf_source": (C.c_size_t, []),
+            "grind_runconf_source_make": (C.c_int, [H, P(Model), C.c_void_p, C.c_char_p,
+                                                    C.c_size_t]),
+            "grind_runconf_source_free": (None, [C.c_void_p]),
+            "grind_runconf_return": (C.c_int, [H, P(Return), C.c_char_p, C.c_size_t]),
         }
         for name, (res, args) in sig.items():
             fn = getattr(L, name)
@@ -524,6 +568,31 @@ class OwnedDyn:
         if getattr(self, "handle", None):
             self._lib.grind_dyn_free(self.handle)
             self.handle = None
+
+
+class Source:
+    """The setpoint source a run configuration describes (grind_runconf_source_make: the
+    programme of its passes with the return between them, or a table of poses), kept
+    opaque; ptr is its grind_source.  Holds the run configuration and model it was made
+    from as long as it lives."""
+
+    def __init__(self, rc: "RunConf", model: Model):
+        self._lib = _bind_runconf()
+        self._rc, self._model = rc, model
+        self._buf = _aligned(self._lib.grind_sizeof_runconf_source())
+        err = C.create_string_buffer(1024)
+        if self._lib.grind_runconf_source_make(rc._h, C.byref(model), self._buf, err, len(err)):
+            self._buf = None
+            raise GrindError(_text(err.value))
+        self.ptr = C.cast(self._buf, C.c_void_p)
+
+    def close(self) -> None:
+        if getattr(self, "_buf", None) is not None:
+            self._lib.grind_runconf_source_free(self._buf)
+            self._buf = None
+
+    def __del__(self) -> None:
+        self.close()
 
 
 class RunConf:
@@ -597,6 +666,18 @@ class RunConf:
                                              err, len(err)) != 0:
             raise GrindError(_text(err.value))
         return OwnedDyn(h) if h else None
+
+    def source(self, model: Model) -> Source:
+        """The setpoint source the daemons run (grind_runconf_source_make)."""
+        return Source(self, model)
+
+    def return_between_strokes(self) -> Return:
+        """return.time_s and return.clear_z_m (grind_runconf_return; {0, 0}: none)."""
+        r = Return()
+        err = C.create_string_buffer(1024)
+        if self._lib.grind_runconf_return(self._h, C.byref(r), err, len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return r
 
     def model(self) -> Model:
         """The model the daemons run (grind_runconf_model: config, then grind_model_make)."""

@@ -150,8 +150,17 @@ def summary(result) -> dict:
         "machine": machine,
         "steady_state": "means over the steady-state windows of the infeed strokes: the "
                         "whole contact arc on the workpiece, filter settled",
-        "simulated_time_s": float(sum(p.steps for p in result.passes) * result.si["dt_s"]),
-        "steps": int(sum(p.steps for p in result.passes)),
+        "simulated_time_s": float(sum(p.steps + p.return_steps for p in result.passes)
+                                  * result.si["dt_s"]),
+        "steps": int(sum(p.steps + p.return_steps for p in result.passes)),
+        "return_stroke_s": result.cfg["programme"]["return_stroke_s"],
+        "return_time_s": result.return_time_s,
+        "return_steps": int(max((p.return_steps for p in result.passes), default=0)),
+        "return": "between strokes (none after the last): the wheel lifted "
+                  f"{result.cfg['programme']['return_clearance_mm']:g} mm above the top face "
+                  "(and the initial waviness), the table back to the next stroke's start, "
+                  "ceil(return_stroke_s / dt) steps; in forces.csv with the stroke's pass "
+                  "index after its steps, forces 0" if result.return_time_s else None,
         "dt_s": result.si["dt_s"],
         "filter_tau_s": result.tau_s,
         "eq11_ratio": result.eq11_ratio if np.isfinite(result.eq11_ratio) else None,
@@ -161,6 +170,7 @@ def summary(result) -> dict:
             "pass": p.stroke.index, "kind": p.stroke.kind, "x_mm": p.stroke.x_mm,
             "depth_mm": p.stroke.depth_mm, "direction": p.stroke.direction,
             "t_start_s": p.t0_s, "steps": p.steps,
+            "return_t_start_s": p.return_t0_s, "return_steps": p.return_steps,
             "steady_steps": [p.window[0], p.window[1]],
             "fn_mean_N": p.means.get("fn_N"), "ft_mean_N": p.means.get("ft_N"),
             "actual_infeed_um": maybe(p.means.get("actual_infeed_m"), 1e6),

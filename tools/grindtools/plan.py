@@ -3,8 +3,9 @@
 library in process and ./grind cosim writes for the daemons.
 
 Everything a run needs is in the text: the model (cfg.*, doubles as hexadecimal floats so
-that no value changes on the way), the programme (pass lines), the machine's structure,
-the effects (config.effect_lines); the initial surface travels beside it as heights.
+that no value changes on the way), the programme (pass lines, and the return between
+strokes: return.time_s, return.clear_z_m), the machine's structure, the effects
+(config.effect_lines); the initial surface travels beside it as heights.
 """
 
 from __future__ import annotations
@@ -23,7 +24,11 @@ def _h(v: float) -> str:
 
 def make(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
     """The run configuration text of cfg, the run's SI values (with tau, ratio, the
-    strokes and jobs: (stroke, Pass, steps, first Y)) and the initial heights (or None)."""
+    strokes and jobs: (stroke, Pass, steps, first Y); returns: the steps of the return
+    after each stroke, 0 after the last or without one; return_time_s: the return's
+    stepped time, ceil(return_stroke_s / dt) dt; total_steps) and the initial heights (or
+    None).  The programme is made by the library from the text once here, so that a
+    return it refuses is a ConfigError before anything runs."""
     from . import sim
     si = cfgmod.to_si(cfg)
     tau, ratio = 0.0, float("inf")
@@ -57,6 +62,13 @@ def make(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
         jobs.append((s, p, n, y0))
         lines.append(f"pass = {_h(p.x_m)} {_h(p.z_m)} {_h(p.table_speed_m_per_s)} "
                      f"{_h(p.omega_rad_per_s)} {p.direction}")
+    prog = cfg["programme"]
+    amp = cfg["workpiece"]["initial_waviness_um"] * 1e-6
+    ret = native.Return(prog["return_stroke_s"], prog["return_clearance_mm"] * 1e-3 + max(amp, 0.0))
+    nret = int(L.grind_return_steps(native.C.byref(model), native.C.byref(ret)))
+    if nret:   # absent when 0: the text (and its hash) of a programme without returns
+        lines += [f"return.time_s = {_h(ret.time_s)}", f"return.clear_z_m = {_h(ret.clear_z_m)}"]
+    returns = [nret if i + 1 < len(jobs) else 0 for i in range(len(jobs))]
     path = cfg["machine"]["file"]
     if path:
         from . import machine
@@ -92,14 +104,24 @@ def make(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
         lines.append("machine.kind = none")
     lines += [f"effect = {line}" for line in cfgmod.effect_lines(cfg)]  # the registry's order
     heights = None
-    amp = cfg["workpiece"]["initial_waviness_um"] * 1e-6
     if amp != 0:
         lam = cfg["workpiece"]["initial_waviness_wavelength_mm"] * 1e-3
         y = (np.arange(model.ny) + 0.5) * si["dy_m"]
         profile = amp * np.sin(2 * math.pi * y / lam)
         heights = np.ascontiguousarray(np.broadcast_to(profile, (model.nx, model.ny)),
                                        dtype=np.float64)
-    run = {"si": si, "tau": tau, "ratio": ratio, "jobs": jobs, "nx": model.nx, "ny": model.ny}
-    return "\n".join(lines) + "\n", run, heights
+    text = "\n".join(lines) + "\n"
+    if nret:
+        try:   # the library's rules for a return between these strokes (grind_return_check)
+            native.RunConf.from_text(text, "the run configuration").source(model).close()
+        except native.GrindError as e:
+            raise cfgmod.ConfigError(
+                f"programme.return_stroke_s = {prog['return_stroke_s']:g}, "
+                f"programme.return_clearance_mm = {prog['return_clearance_mm']:g}: {e}") from None
+    run = {"si": si, "tau": tau, "ratio": ratio, "jobs": jobs, "returns": returns,
+           "return_time_s": nret * si["dt_s"],
+           "total_steps": sum(n for _, _, n, _ in jobs) + sum(returns),
+           "nx": model.nx, "ny": model.ny}
+    return text, run, heights
 
 

@@ -1,9 +1,11 @@
 """The offline simulator: a programme of table strokes, on a rigid machine or a machine
-file's structure, with the configured effects.
+file's structure, with the configured effects, and the return between strokes.
 
-Python lays out the programme (which strokes, at which X, depth and direction) and
-writes the results; every step runs inside libgrind (grind_pass_run), so the daemons that
-follow the same passes reproduce these forces bit for bit.
+Python lays out the programme (which strokes, at which X, depth and direction, and the
+return time between them) and writes the results; every step runs inside libgrind: the
+run configuration's setpoint source through the closed loop (grind_source_run), the
+calls the two daemons split between them, so a lockstep co-simulation of the same run
+configuration reproduces these records bit for bit.
 """
 
 from __future__ import annotations
@@ -55,14 +57,17 @@ def programme(cfg: Config) -> list[Stroke]:
 class PassResult:
     stroke: Stroke
     t0_s: float
-    steps: int
+    steps: int                         # the cutting stroke's steps
     window: tuple[int, int]            # steady-state step range [k0, k1) within the pass
     means: dict[str, float] = field(default_factory=dict)
     profile_m: np.ndarray | None = None  # heights along Y under the wheel's centre, after
+    return_steps: int = 0              # the return after the stroke (0: none)
+    return_t0_s: float | None = None   # its first step's time
 
 
-# Columns of Result.records: the library's record, then what the simulator adds.
-COLUMNS = native.REC_COLS + ["pass", "fn_lowpass_N", "ft_lowpass_N"]
+# Columns of Result.records: the library's record, then what the simulator adds (the
+# stroke's index, the §4.2 low-pass view, 1 on the rows of a return between strokes).
+COLUMNS = native.REC_COLS + ["pass", "fn_lowpass_N", "ft_lowpass_N", "returning"]
 
 
 @dataclass
@@ -76,6 +81,7 @@ class Result:
     heights_m: np.ndarray              # [nx, ny]
     removed_volume_m3: float
     warnings: list[int]
+    return_time_s: float = 0.0         # the return between strokes, as stepped (0: none)
 
 
 def steady_window(si: dict, stroke: Stroke, steps: int, y_start: float, tau_s: float,
@@ -102,7 +108,9 @@ class Recorder:
     """What every stroke's record goes through, in the offline simulator and in the
     co-simulation alike: its steady-state window and means, the paper's §4.2 low-pass view
     of the raw forces (first order at view.lowpass_hz, discretised exactly for a held
-    input, continuous over the programme) and the decimation for forces.csv."""
+    input, continuous over the programme, returns included) and the decimation for
+    forces.csv.  A return's rows (add_return) join the time series with the stroke's
+    index and returning = 1, and nothing else: the per-stroke figures are the cut's."""
 
     MEANS = ("fn_N", "ft_N", "fy_N", "fz_N", "torque_Nm", "mrr_m3_per_s", "fn_raw_N",
              "ft_raw_N", "contact_deflection_m", "disp_z_m")
@@ -115,7 +123,6 @@ class Recorder:
         self.passes: list[PassResult] = []
 
     def add(self, s: Stroke, y0: float, t0: float, rec_pass: np.ndarray) -> PassResult:
-        from scipy.signal import lfilter
         n = len(rec_pass)
         win = steady_window(self.si, s, n, y0, self.tau, self.cfg["programme"]["infeed_mm"])
         pr = PassResult(s, t0, n, win)
@@ -123,15 +130,34 @@ class Recorder:
             seg = rec_pass[win[0]:win[1]]
             for name in self.MEANS:
                 pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
+        every = self.cfg["output"]["record_every"]
+        self.blocks.append(np.column_stack([rec_pass, np.full(n, s.index), *self._views(rec_pass),
+                                            np.zeros(n)])[::every])
+        self.passes.append(pr)
+        return pr
+
+    def add_return(self, pr: PassResult, rows: np.ndarray) -> None:
+        """Rows of the return after pr's stroke, in order (in as many pieces as the run
+        makes): the time series goes on, decimated from the return's first row."""
+        n = len(rows)
+        if n == 0:
+            return
+        if pr.return_steps == 0:
+            pr.return_t0_s = float(rows[0, native.REC_COLS.index("t_s")])
+        every = self.cfg["output"]["record_every"]
+        start = -pr.return_steps % every
+        self.blocks.append(np.column_stack([rows, np.full(n, pr.stroke.index), *self._views(rows),
+                                            np.ones(n)])[start::every])
+        pr.return_steps += n
+
+    def _views(self, rows: np.ndarray) -> list[np.ndarray]:
+        from scipy.signal import lfilter
         views = []
         for name in ("fn_raw_N", "ft_raw_N"):
             v, self.zi[name] = lfilter([self.alpha], [1.0, self.alpha - 1.0],
-                                       rec_pass[:, native.REC_COLS.index(name)], zi=self.zi[name])
+                                       rows[:, native.REC_COLS.index(name)], zi=self.zi[name])
             views.append(v)
-        every = self.cfg["output"]["record_every"]
-        self.blocks.append(np.column_stack([rec_pass, np.full(n, s.index), *views])[::every])
-        self.passes.append(pr)
-        return pr
+        return views
 
     def records(self) -> np.ndarray:
         return np.vstack(self.blocks)
@@ -162,16 +188,19 @@ def stroke_surface(pr: "PassResult", s: Stroke, y0: float, before: np.ndarray,
 def run(cfg: Config, progress: bool | None = None) -> Result:
     """The run cfg describes, in process: its one description (plan.make, the run
     configuration the daemons read too) parsed by the library, which makes the model, the
-    structure with its effects, and the programme's passes from it."""
+    structure with its effects, and the setpoint source (the programme's passes and the
+    return between them) from it; the source's steps run through the loop stroke by
+    stroke, each stroke's return after it."""
     from . import plan
     text, info, heights = plan.make(cfg)
     si, tau, ratio, jobs = info["si"], info["tau"], info["ratio"], info["jobs"]
     rc = native.RunConf.from_text(text, description_name(cfg))
     proc = native.Process.from_runconf(rc)
     loop = native.ClosedLoop(proc, rc)
+    src = rc.source(proc.model)
     if heights is not None:
         native.set_heights(proc, heights)
-    total = sum(n for _, _, n, _ in jobs)
+    total = info["total_steps"]
     recorder = Recorder(cfg, si, tau)
     show = cfg["output"]["progress"] if progress is None else progress
     bar = None
@@ -180,30 +209,37 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
         bar = tqdm(total=total, unit="step", unit_scale=True, desc="grinding",
                    file=sys.stderr, disable=not sys.stderr.isatty() and progress is None)
     chunk = 50_000
-    t = 0.0
+    step = 0                # the source's step: the programme's clock in steps
+    t_col = native.REC_COLS.index("t_s")
     after = proc.heights()  # the surface each stroke starts from (heights are absolute)
     try:
-        for s, p, n, y0 in jobs:
-            proc.rebase(p.z_m)  # keep the float heights small near the cut
+        for (s, p, n, y0), nret in zip(jobs, info["returns"]):
             before = after
             rec_pass = np.empty((n, len(native.REC_COLS)), dtype=np.float64)
-            for k in range(0, n, chunk):
+            for k in range(0, n, chunk):   # the source rebases at the stroke's first step
                 k1 = min(n, k + chunk)
-                rec_pass[k:k1] = loop.run_pass(p, k, k1, t)
+                rec_pass[k:k1] = loop.run_source(src, step + k, step + k1)
                 if bar:
                     bar.update(k1 - k)
-            pr = recorder.add(s, y0, t, rec_pass)
-            after = proc.heights()
+            pr = recorder.add(s, y0, float(rec_pass[0, t_col]), rec_pass)
+            step += n
+            for k in range(0, nret, chunk):   # the return after it: same segment, no cut
+                k1 = min(nret, k + chunk)
+                recorder.add_return(pr, loop.run_source(src, step + k, step + k1))
+                if bar:
+                    bar.update(k1 - k)
+            step += nret
+            after = proc.heights()   # where the next stroke starts, as its checkpoint has it
             stroke_surface(pr, s, y0, before, after, si, proc.model.wheel_cols)
-            t += n * si["dt_s"]
     finally:
         if bar:
             bar.close()
     st = proc.state
     res = Result(cfg, si, tau, ratio, recorder.records(), recorder.passes, proc.heights(),
-                 proc.removed_volume_m3(), list(st.warnings))
+                 proc.removed_volume_m3(), list(st.warnings), info["return_time_s"])
     res.structure = structure_of(cfg, loop.dyn_handle)
     res._loop = loop            # the structure's owner lives as long as the result
+    res._source = src
     return res
 
 

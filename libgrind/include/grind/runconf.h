@@ -160,8 +160,10 @@ GRIND_API void grind_runconf_source_free(grind_runconf_source* s);
 GRIND_API int grind_runconf_checkpoint_every(const grind_runconf* c, int64_t* every,
                                              char* err, size_t errsz);
 
-/* sizeof(grind_runconf_kv), for bindings that mirror it. */
+/* sizeof(grind_runconf_kv), for bindings that mirror it; sizeof(grind_runconf_source),
+ * for bindings that keep it opaque (its first member is the grind_source). */
 GRIND_API size_t grind_sizeof_runconf_kv(void);
+GRIND_API size_t grind_sizeof_runconf_source(void);
 
 #ifdef __cplusplus
 }
