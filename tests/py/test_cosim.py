@@ -74,7 +74,7 @@ SCRIPT = textwrap.dedent("""
     ref = offline.records[:, :16]
     facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=120,
                       fuzz=args["fuzz"], restart_in_stroke=args["restart_in_stroke"],
-                      restart_delay_s=0.15)
+                      restart_delay_s=args["restart_delay_s"])
     got = facts["records"]
     same = got.shape == ref.shape and bool(np.array_equal(got.view(np.uint64), ref.view(np.uint64)))
     ndiff = int((got.view(np.uint64) != ref.view(np.uint64)).sum()) if got.shape == ref.shape else -1
@@ -87,11 +87,17 @@ SCRIPT = textwrap.dedent("""
     profiles = all(a.profile_m is not None and np.array_equal(a.profile_m, b.profile_m)
                    for a, b in zip(res.passes, offline.passes))
     np.save(Path(args["work"]) / "offline_profiles.npy", np.array([b.profile_m for b in offline.passes]))
+    back = offline.records[:, sim.COLUMNS.index("returning")] == 1
+    same_series = bool(np.array_equal(res.records.view(np.uint64), offline.records.view(np.uint64)))
     print(json.dumps({"same": same, "ndiff": ndiff, "steps": int(ref.shape[0]),
                       "status": facts["status"], "report": facts["report"],
                       "removed": res.removed_volume_m3, "same_surface": same_surface,
                       "infeed": infeed, "same_profiles": bool(profiles),
-                      "strokes": len(offline.passes)}))
+                      "strokes": len(offline.passes), "return_rows": int(back.sum()),
+                      "return_cut": bool(offline.records[back][:, 12:14].any()),
+                      "return_steps": [p.return_steps for p in offline.passes],
+                      "stroke_steps": [p.steps for p in offline.passes],
+                      "same_series": same_series}))
 """)
 
 
@@ -102,11 +108,12 @@ def _machine(tmp_path: Path, machine: str = MACHINE) -> Path:
 
 
 def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: str = MACHINE,
-         **extra) -> dict:
+         restart_delay_s: float = 0.15, **extra) -> dict:
     mfile = _machine(tmp_path, machine)
     over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
     arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
-                      "fuzz": fuzz, "restart_in_stroke": restart_in_stroke})
+                      "fuzz": fuzz, "restart_in_stroke": restart_in_stroke,
+                      "restart_delay_s": restart_delay_s})
     return run_json_script([sys.executable, "-c", SCRIPT, arg], 280)
 
 
@@ -241,6 +248,49 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
     # logger on a busy machine (a profile's tiles go out in one burst, so allow half)
     assert tiles_bad == 0 and n_tiles // 2 <= tiles_ok <= n_tiles, (tiles_ok, tiles_bad, n_tiles)
     assert out["status"]["grind-processd"]["surface_snapshots_sent"] == profiles.shape[0]
+
+
+def test_lockstep_with_returns_between_strokes_equals_offline_bit_for_bit(tmp_path):
+    # A measured campaign's programme: three +Y passes with a return of 50 ms between
+    # them (the wheel lifted 1 mm above the waviness, the table back at the start), on the
+    # two-mode machine with every effect on (the drives follow the lift, traverse and
+    # descent; thermal growth, droop and the structure evolve over the return).  The
+    # returns are steps of the dynamics daemon's source that the process daemon cuts (at
+    # the clearance: nothing) like any other: records, surface, profiles and every
+    # stroke's actual infeed are sim's bit for bit, and so is the time series sim.Recorder
+    # makes of them (the returns' rows in it, the per-stroke figures the cuts').
+    out = _run(tmp_path, **{"programme.passes": 3, "programme.alternate": False,
+                            "programme.return_stroke_s": 0.05})
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim"
+    assert out["same_surface"] and out["same_profiles"] and out["same_series"]
+    assert all(a == b and a is not None for a, b in out["infeed"]), out["infeed"]
+    nret = out["return_steps"][0]
+    assert nret > 400 and out["return_steps"] == [nret, nret, 0]
+    assert out["return_rows"] == 2 * nret and not out["return_cut"]
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["state"] == d["state"] == "done"
+    assert d["steps"] == out["steps"] and p["segments"] == d["passes"] == 3, (p, d)
+    assert p["checkpoints_written"] == 3, p      # one a stroke: the returns are in them
+
+
+def test_restart_during_a_return_rolls_back_to_the_stroke_and_ends_as_offline(tmp_path):
+    # The return is the tail of its stroke's segment: a process daemon killed in it
+    # resumes from that stroke's checkpoint, the dynamics daemon rolls back to the
+    # stroke's start, and the run still ends as ./grind sim bit for bit.  Stroke 0 has
+    # about 2,170 steps, its 2 s return 16,667: killed 1.5 s after the checkpoint of stroke 0
+    # (about 4,800 steps in at this test's ~3,200 lockstep steps/s here) is inside the
+    # return at anything from a quarter to three times that rate.
+    out = _run(tmp_path, restart_in_stroke=0, restart_delay_s=1.5,
+               **{"programme.passes": 2, "programme.alternate": False,
+                  "programme.return_stroke_s": 2.0})
+    assert out["report"]["restarted"]["waited_for"] == "stroke-0000.ckpt"
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["resumed_stroke"] == 0 and d["rollbacks"] == 1, (p, d)
+    n0, r0 = out["stroke_steps"][0], out["return_steps"][0]
+    assert n0 < d["steps_redone"] < n0 + r0, (d["steps_redone"], n0, r0)   # in the return
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim after the restart"
+    assert out["same_surface"] and out["same_profiles"] and out["same_series"]
+    assert all(a == b and a is not None for a, b in out["infeed"]), out["infeed"]
 
 
 def test_fuzz_every_channel_daemons_survive_and_count(tmp_path):

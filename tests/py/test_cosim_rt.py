@@ -150,6 +150,22 @@ def test_restarted_process_daemon_resumes_in_real_time_on_the_same_surface(tmp_p
     assert out["same_surface"] is True
 
 
+def test_realtime_with_returns_between_strokes_grinds_the_offline_surface(tmp_path):
+    # Unidirectional strokes with a 0.3 s return between them on the rigid machine: the
+    # dynamics daemon runs the returns' steps in its periods, the process daemon steps
+    # along their paths (lifted: nothing cut), every step is cut once, and the surface is
+    # the offline run's bit for bit (a rigid machine cuts the commanded path).
+    over = dict(OVERRIDES, **{"workpiece.length_mm": 40.0, "programme.alternate": False,
+                              "programme.return_stroke_s": 0.3})
+    out = _run(tmp_path, hold=100, compare=True, overrides=over)
+    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+                                            "grind-dynamicsd": 0}
+    assert out["steps"] == out["total"] and out["same_surface"], out
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["rt_steps_cut"] == out["total"] and p["segments"] == 2, p
+    assert d["state"] == p["state"] == "done"
+
+
 def test_fuzz_in_real_time_daemons_keep_running_and_count(tmp_path):
     # The fuzz of test_cosim.py (random, truncated, bit-flipped and out-of-range payloads on
     # every channel) during a real-time run: both daemons finish the programme, on the
