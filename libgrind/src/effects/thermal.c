@@ -9,7 +9,8 @@
  * the wheel delta deeper (the pose's Z falls by delta).  delta is stepped exactly for P
  * held over the step (the after hook, with the step's power):
  *     delta_{k+1} = delta_k + (g P_k - delta_k) (1 - exp(-dt / tau)).
- * It carries over from stroke to stroke (the programme has no return-stroke time yet).
+ * It carries over from stroke to stroke, decaying with tau over a return between strokes
+ * (no power: grind_return, grind/source.h).
  */
 #include <math.h>
 
