@@ -262,3 +262,35 @@ def test_bad_run_conf(runs, tmp_path, capsys):
     lo = {x["pass"]: x["reason"] for x in res["left_out"]}
     assert set(lo) == {"a"} and f"{conf}:4: 'cfg.dt_s 0x1p-13'" in lo["a"], lo
     assert len(res["passes"]) == 4
+
+
+def test_log_with_returns_between_strokes(tmp_path):
+    # Two +Y passes of 10 um with a 0.3 s return between them (10,000 steps, more than a
+    # stroke's 3,400): the return is the tail of stroke 0's segment.  Its lifted steps
+    # are not the stroke's: each pass's nominal infeed is 10 um (not the clearance's),
+    # and its steady window, found in the force, lies within the cut at the table speed.
+    from grindtools import lcmlog, steady
+    over = {"workpiece.length_mm": 30.0, "workpiece.width_mm": 57.0,
+            "force.contact_stiffness_N_per_um": "inf", "programme.infeed_mm": 0.01,
+            "programme.table_speed_m_per_min": 20.0, "programme.passes": 2,
+            "programme.alternate": False, "programme.return_stroke_s": 0.3}
+    script = textwrap.dedent("""
+        import json, sys
+        from pathlib import Path
+        from grindtools import config, cosim
+        a = json.loads(sys.argv[1])
+        cfg = config.load([], [("test", k, v) for k, v in a["over"].items()])
+        cosim.run(cfg, Path(a["work"]), Path(a["build"]), timeout_s=60)
+    """)
+    arg = json.dumps({"over": over, "work": str(tmp_path / "w"), "build": str(BUILD)})
+    r = subprocess.run([sys.executable, "-c", script, arg], capture_output=True, text=True,
+                       env=cosim_env(), timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    log = lcmlog.read(tmp_path / "w" / "cosim.lcmlog", None)
+    assert len(log.strokes) == 2
+    for s in log.strokes:
+        assert s.problem is None, s.problem
+        assert s.nominal_infeed_mm == pytest.approx(0.010, rel=1e-9)
+        w = steady.find_window(s.t_s, s.fn_N)
+        assert np.median(s.table_speed_m_per_min[w.i0:w.i1]) == pytest.approx(20.0, rel=1e-6)
+    assert len(log.strokes[0].t_s) > 2.5 * len(log.strokes[1].t_s)   # stroke 0 and its return
