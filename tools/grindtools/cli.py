@@ -25,6 +25,7 @@ FLAGS = {
     "--passes": "programme.passes",
     "--spark-out-passes": "programme.spark_out_passes",
     "--cross-feed-mm": "programme.cross_feed_mm",
+    "--return-stroke-s": "programme.return_stroke_s",
     "--contact-stiffness-N-per-um": "force.contact_stiffness_N_per_um",
     "--workpiece-length-mm": "workpiece.length_mm",
     "--workpiece-width-mm": "workpiece.width_mm",
@@ -42,7 +43,9 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
             "Grind a programme of table strokes (along Y), cross-feed steps (along X) between\n"
-            "strokes, infeed per level and spark-out strokes, and write:\n"
+            "strokes, infeed per level and spark-out strokes (with --return-stroke-s T and\n"
+            "--set programme.alternate=false: a measured campaign's +Y passes, the wheel\n"
+            "lifted and the table back at the start in T s between them), and write:\n"
             "  DIR/forces.csv     time series, units in the column names\n"
             "  DIR/summary.json   steady-state means (fn_mean_N, ft_mean_N, torque_mean_Nm,\n"
             "                     mrr_mean_mm3_per_s), removed_volume_mm3, per-pass figures\n"
