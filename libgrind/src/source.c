@@ -20,8 +20,6 @@ void grind_setpoint_path(const grind_setpoint* sp, int64_t j, grind_pose* cmd) {
   cmd->omega_rad_per_s = sp->cmd.omega_rad_per_s;
 }
 
-/* ---- the programme ------------------------------------------------------------------ */
-
 /* ---- the return between strokes ----------------------------------------------------- */
 
 /* Above this a return is refused (grind_return_check); grind_return_steps clamps to it. */
@@ -93,17 +91,17 @@ int grind_return_check(const grind_model* m, const grind_return* r, const grind_
     if (!(zc > passes[i].z_m))
       return grind_fail(err, errsz, GRIND_EINVAL, "return.clear_z_m = %g: allowed: above every "
                         "stroke's depth (stroke %d: z = %g m)", zc, i, passes[i].z_m);
-  /* The fastest line of any return: its move a step against the limit. */
+  /* The fastest line of any return (its lift, traverse and descent: the phases' first
+   * steps) against the limit. */
+  const int64_t steps = grind_return_steps(m, r), a = steps / 10;
+  const int64_t js[3] = {0, a, steps - 1};
+  const char* names[3] = {"lifting the wheel", "moving the table back", "lowering the wheel"};
   double worst = 0;
   int at = 0;
   const char* what = "";
   for (int i = 0; i + 1 < n; i++) {
-    const int64_t steps = grind_return_steps(m, r), a = steps / 10;
-    const int64_t js[3] = {0, a, steps - 1};
-    const char* names[3] = {"lifting the wheel", "moving the table back",
-                            "lowering the wheel"};
     for (int q = 0; q < 3; q++) {
-      if ((q == 0 && a == 0) || (q == 2 && a == 0)) continue;
+      if (a == 0 && q != 1) continue;   /* under 10 steps: the traverse only */
       grind_pose p;
       grind_setpoint line;
       grind_return_pose(m, r, &passes[i], &passes[i + 1], js[q], &p, &line);
