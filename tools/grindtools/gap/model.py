@@ -146,8 +146,6 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
     try:
         layer = config_layer(meta, dy_mm=dy_mm, effects=effects, machine_file=mfile,
                              return_stroke_s=return_stroke_s, keep_hz=keep_hz)
-        if "return_stroke_s" not in cfgmod.schema()["programme"]:   # TEMPORARY until returns land
-            layer["programme"].pop("return_stroke_s", None)
         cfg = cfgmod.merge(cfgmod.load(), layer, "the dataset's nominal model")
         cfgmod.check_consistency(cfg)
         res = sim.run(cfg, progress=False)
