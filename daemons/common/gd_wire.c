@@ -20,6 +20,7 @@ void gd_axis_pack(grindmsg_axis_state_t* a, int64_t step, const grind_setpoint* 
   a->z_m = seen->pose.z_m;
   a->omega_rad_per_s = seen->pose.omega_rad_per_s;
   a->extra_compliance_m_per_N = seen->compliance_m_per_N;
+  a->energy_scale = seen->energy_scale;
   a->wheel_angle_rad = angle;
   a->cmd_y_m = sp->cmd.y_m;
   a->cmd_z_m = sp->cmd.z_m;
@@ -32,8 +33,8 @@ void gd_axis_pack(grindmsg_axis_state_t* a, int64_t step, const grind_setpoint* 
 
 int gd_axis_check(const grindmsg_axis_state_t* a) {
   double v[] = {a->datum_z_m, a->x_m, a->y_m, a->z_m, a->omega_rad_per_s,
-                a->extra_compliance_m_per_N, a->wheel_angle_rad, a->cmd_y_m, a->cmd_z_m,
-                a->ref_y_m, a->ref_z_m, a->dref_y_m, a->dref_z_m};
+                a->extra_compliance_m_per_N, a->energy_scale, a->wheel_angle_rad,
+                a->cmd_y_m, a->cmd_z_m, a->ref_y_m, a->ref_z_m, a->dref_y_m, a->dref_z_m};
   if (!gd_all_finite(v, (int)(sizeof v / sizeof v[0]))) return -1;
   if (a->step < 0 || a->seq < 0 || a->segment_start < 0 || a->segment_start > a->step ||
       (a->segment_end >= 0 && a->step >= a->segment_end) || a->segment_end < -1 ||
@@ -48,6 +49,7 @@ int gd_axis_check(const grindmsg_axis_state_t* a) {
   if (!(a->omega_rad_per_s > 0 && a->omega_rad_per_s < GD_MAX_OMEGA)) return -1;
   if (!(a->extra_compliance_m_per_N >= 0 && a->extra_compliance_m_per_N < GD_MAX_COMPLIANCE))
     return -1;
+  if (!(a->energy_scale >= 0 && a->energy_scale <= GD_MAX_ENERGY_SCALE)) return -1;
   return 0;
 }
 

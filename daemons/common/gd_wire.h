@@ -21,6 +21,7 @@ _Static_assert(GRIND_OUT_N == 9, "process_force_t.lcm's arrays hold GRIND_OUT_N 
 #define GD_MAX_ABS_POS_M 10.0
 #define GD_MAX_OMEGA 1e5
 #define GD_MAX_COMPLIANCE 1e-3
+#define GD_MAX_ENERGY_SCALE 1e3
 #define GD_MAX_ABS_FORCE_N 1e7
 
 /* The axis state of `step`: the setpoint, what the process is to see, the wheel angle at

@@ -82,7 +82,7 @@ void dyn_status_if_due(dynd* d) {
  * cut.  Counted once per entry into the safe state. */
 void dyn_safe_stop(dynd* d) {
   grindmsg_axis_state_t a;
-  grind_seen seen = {d->ld.out.pose, 0};
+  grind_seen seen = {d->ld.out.pose, 0, 1};
   seen.pose.x_m = d->sp.cmd.x_m;
   seen.pose.z_m = 0.005;
   seen.pose.omega_rad_per_s = d->sp.cmd.omega_rad_per_s;

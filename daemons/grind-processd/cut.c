@@ -47,7 +47,8 @@ int proc_cut_path(procd* d, const grindmsg_axis_state_t* a, int64_t from, int64_
     periodic_checkpoint(d, j);
     grind_pose p;
     gd_axis_pose_at(a, j, &p);
-    rc = grind_step_compliant(&d->model, d->state, &p, a->extra_compliance_m_per_N);
+    rc = grind_step_scaled(&d->model, d->state, &p, a->extra_compliance_m_per_N,
+                           a->energy_scale);
   }
   return rc;
 }
@@ -59,7 +60,8 @@ void proc_answer_exact(procd* d, const grindmsg_axis_state_t* a) {
   if (!holds(a)) {
     periodic_checkpoint(d, a->step);
     grind_pose p = {a->x_m, a->y_m, a->z_m, a->omega_rad_per_s};
-    rc = grind_step_compliant(&d->model, d->state, &p, a->extra_compliance_m_per_N);
+    rc = grind_step_scaled(&d->model, d->state, &p, a->extra_compliance_m_per_N,
+                           a->energy_scale);
     if (rc < 0) {
       snprintf(d->message, sizeof d->message, "step %lld: %s", (long long)a->step,
                grind_strerror(rc));

@@ -3,8 +3,8 @@
  * modules are listed in procd.h; this file only wires them.
  *
  * It owns a libgrind model and state.  For every axis_state_t it accepts (the pose the
- * process sees and the step's implicit compliance, computed by grind-dynamicsd with
- * grind_loop_begin) it runs grind_step_compliant and answers with a process_force_t (the
+ * process sees, the step's implicit compliance and energy scale, computed by grind-dynamicsd
+ * with grind_loop_begin) it runs grind_step_scaled and answers with a process_force_t (the
  * filtered and the raw outputs); it knows nothing of where the setpoints come from.  In
  * lockstep every step is answered (a repeat, sent again after a lost answer, from the
  * stored output without stepping twice); in soft real time (realtime.c) once a period.

@@ -14,6 +14,10 @@
  * integral over the wheel width of K h(x)^eps h_ref^n dx, so refining dx, dy or dt does not
  * change it; in the static case it is exactly eq. 13, Fn = K b (Vw a / Vs)^eps.
  *
+ * Energy scale.  ec_factor multiplies Ec (eq. 1's Ec, eq. 5's K) for the whole step: the
+ * grit noise of grind/effect.h's sees hooks.  The product ec_scale * ec_factor is formed
+ * once, so a factor of exactly 1 gives the model's own numbers bit for bit.
+ *
  * Frames.  Process frame: fn = sum of the local normal forces (along each element's
  * radius), ft = sum of the local tangential ones (along the cutting velocity), ft = fn/mu
  * (eqs. 15-16 identify mu = Fn/Ft; docs/model.md).  Machine frame: each element's
@@ -26,16 +30,17 @@
 #include <string.h>
 
 double grind_force_eval(const grind_model* m, const grind_state* s, const grind_footprint* fp,
-                        double omega, grind_output* out, double* dfn_dlift) {
+                        double omega, double ec_factor, grind_output* out, double* dfn_dlift) {
   const double vs = omega * m->radius_m;          /* wheel peripheral speed */
   const double dt = m->cfg.dt_s, dx = m->cfg.dx_m, area = dx * m->cfg.dy_m;
   const double inv_mu = 1.0 / m->cfg.mu, spin = (double)m->cfg.wheel_spin;
+  const double ec_scale = m->ec_scale * ec_factor;       /* exactly m->ec_scale for 1 */
   double fn = 0, ft = 0, fy = 0, fz = 0, dv = 0, cells = 0, dfn = 0;
   for (int ix = fp->ix0; ix < fp->ix1; ix++) {
     double v = s->strip_dv[ix];
     if (!(v > 0)) continue;
     double h = v / (dx * dt * vs);                         /* eq. 4, per strip */
-    double fn_j = m->ec_scale * pow(h, m->eps) * dx;       /* eqs. 1, 3, 5: Ec MRR / Vs */
+    double fn_j = ec_scale * pow(h, m->eps) * dx;          /* eqs. 1, 3, 5: Ec MRR / Vs */
     double ft_j = fn_j * inv_mu;
     double sum_dz = v / area;
     double sb = s->strip_sin[ix] / sum_dz, cb = s->strip_cos[ix] / sum_dz; /* eq. 7 */

@@ -36,10 +36,11 @@ void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprin
                       float lift_m, int write);
 
 /* force.c */
-/* Forces of the step from s->strip_* (eqs. 1-5 per strip, eq. 7 projection); returns Fn
- * and, if dfn_dlift is not NULL, the derivative of Fn with respect to a wheel lift. */
+/* Forces of the step from s->strip_* (eqs. 1-5 per strip, eq. 7 projection) with the
+ * specific energy Ec multiplied by ec_factor (1: the model's own); returns Fn and, if
+ * dfn_dlift is not NULL, the derivative of Fn with respect to a wheel lift. */
 double grind_force_eval(const grind_model* m, const grind_state* s, const grind_footprint* fp,
-                        double omega, grind_output* out, double* dfn_dlift);
+                        double omega, double ec_factor, grind_output* out, double* dfn_dlift);
 
 /* filter.c */
 void grind_filter_apply(const grind_model* m, grind_state* s);

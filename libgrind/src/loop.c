@@ -9,6 +9,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "internal.h"
@@ -24,6 +25,56 @@ int grind_loop_model_init(grind_loop_model* lm, const grind_model* m, grind_dyn*
   lm->dyn = dyn;
   if (dyn) grind_dyn_feedthrough(dyn, lm->D);
   lm->diverge_limit_m = 1e-3;
+  return GRIND_OK;
+}
+
+int grind_loop_make_structure(grind_loop_model* lm, const grind_dyn_spec* spec, int method,
+                              grind_dyn** out, char* err, size_t errsz) {
+  if (!lm || !out)
+    return grind_fail(err, errsz, GRIND_EINVAL, "grind_loop_make_structure: NULL argument");
+  *out = NULL;
+  int hooks = 0;
+  for (int i = 0; i < lm->neffects; i++) hooks += lm->effects[i].desc->structure != NULL;
+  grind_dyn_spec s;
+  grind_dyn_spec_init(&s);
+  grind_dyn_mode* room = NULL;
+  int room_n = 0, rc = GRIND_OK;
+  if (spec) {
+    s = *spec;
+    if (hooks && s.kind == GRIND_DYN_MODAL) {
+      if (s.nmodes < 0 || (s.nmodes > 0 && !s.modes))
+        return grind_fail(err, errsz, GRIND_EINVAL, "spec: nmodes = %d with modes %s: "
+                          "must be >= 0, with modes", s.nmodes, s.modes ? "given" : "NULL");
+      room_n = s.nmodes + hooks * GRIND_EFFECT_STRUCTURE_MODES;
+      room = calloc((size_t)room_n, sizeof *room);
+      if (!room)
+        return grind_fail(err, errsz, GRIND_ENOMEM, "the loop's structure: out of memory "
+                          "(%d modes)", room_n);
+      if (s.nmodes) memcpy(room, s.modes, (size_t)s.nmodes * sizeof *room);
+      s.modes = room;
+    }
+  }
+  for (int i = 0; i < lm->neffects && rc == GRIND_OK; i++) {
+    const grind_effect_slot* e = &lm->effects[i];
+    if (!e->desc->structure) continue;
+    /* each hook has its own GRIND_EFFECT_STRUCTURE_MODES more than the modes before it */
+    int cap = spec && s.kind == GRIND_DYN_MODAL ? s.nmodes + GRIND_EFFECT_STRUCTURE_MODES : 0;
+    if (cap > room_n) cap = room_n;
+    rc = e->desc->structure(e->p, spec ? &s : NULL, room, cap, err, errsz);
+    if (rc == GRIND_OK && spec && s.kind == GRIND_DYN_MODAL &&
+        (s.modes != room || s.nmodes < 0 || s.nmodes > cap))
+      rc = grind_fail(err, errsz, GRIND_EINVAL, "effect %s: its structure hook left %d modes "
+                      "(room for %d) or moved them", e->desc->name, s.nmodes, cap);
+  }
+  if (rc == GRIND_OK && spec) {
+    rc = grind_dyn_make(&s, lm->model->cfg.dt_s, method, out, err, errsz);
+    if (rc < 0) *out = NULL;
+  }
+  free(room);
+  if (rc != GRIND_OK) return rc < 0 ? rc : GRIND_EINVAL;
+  lm->dyn = *out;
+  if (*out) grind_dyn_feedthrough(*out, lm->D);
+  else memset(lm->D, 0, sizeof lm->D);
   return GRIND_OK;
 }
 
@@ -112,6 +163,7 @@ void grind_loop_begin(const grind_loop_model* lm, grind_loop_data* ld, const gri
   grind_effect_ctx ctx = context(lm, ld, &seen->pose);
   seen->pose = *cmd;
   seen->compliance_m_per_N = 0;
+  seen->energy_scale = 1;
   ld->u_effects[0] = ld->u_effects[1] = 0;
   for (int i = 0; i < lm->neffects; i++) {
     const grind_effect_slot* e = &lm->effects[i];
@@ -139,6 +191,7 @@ void grind_loop_begin(const grind_loop_model* lm, grind_loop_data* ld, const gri
   seen->compliance_m_per_N = c;
   ld->out.pose = *p;
   ld->out.extra_compliance_m_per_N = c;
+  ld->out.energy_scale = seen->energy_scale;
 }
 
 int grind_loop_end(const grind_loop_model* lm, grind_loop_data* ld, const grind_output* raw) {
@@ -182,7 +235,8 @@ int grind_loop_step(const grind_loop_model* lm, grind_loop_data* ld, grind_state
                     const grind_pose* cmd) {
   grind_seen seen;
   grind_loop_begin(lm, ld, cmd, &seen);
-  int rc = grind_step_compliant(lm->model, s, &seen.pose, seen.compliance_m_per_N);
+  int rc = grind_step_scaled(lm->model, s, &seen.pose, seen.compliance_m_per_N,
+                             seen.energy_scale);
   if (rc < 0) return rc;
   return grind_loop_end(lm, ld, &s->raw);
 }

@@ -588,65 +588,106 @@ static int dyn_message(const grind_runconf* c, const char* kind, int rc, const c
   return grind_fail(err, errsz, rc, "%s: machine.kind = %s: %s%s", c->path, kind, e2, oom);
 }
 
+/* The machine's spec as the file describes it, not yet made: *rigid when machine.kind is
+ * none or absent (then nothing else is read), else spec (pointing into *P: parts_free it,
+ * on error too), its method, its divergence limit and kind (the file's word). */
+static int structure_spec(const grind_runconf* c, grind_dyn_spec* spec, parts* P, int* rigid,
+                          int* method, double* limit, const char** kind, char* err,
+                          size_t errsz) {
+  *rigid = 1;
+  const grind_runconf_kv* kk;
+  int rc = single(c, "machine.kind", &kk, err, errsz);
+  if (rc < 0 || !kk || !strcmp(kk->value, "none")) return rc;   /* rigid */
+  *kind = kk->value;
+  int (*spec_of)(const grind_runconf*, grind_dyn_spec*, parts*, char*, size_t) =
+      !strcmp(*kind, "modal") ? spec_modal : !strcmp(*kind, "dense") ? spec_dense
+      : !strcmp(*kind, "sparse") ? spec_sparse : NULL;
+  if (!spec_of)
+    return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: machine.kind = '%.60s': allowed: none, "
+                      "modal, dense, sparse", c->path, kk->line, *kind);
+  double m = GRIND_DYN_AUTO;
+  if ((rc = conf_whole(c, "machine.method", GRIND_DYN_AUTO, GRIND_DYN_SUNDIALS_FIXED, NULL,
+                       &m, err, errsz)) < 0)
+    return rc;
+  if ((rc = conf_double(c, "machine.diverge_limit_m", limit, 0, err, errsz)) < 0) return rc;
+  if (!(*limit > 0)) {
+    const grind_runconf_kv* kv = grind_runconf_nth(c, "machine.diverge_limit_m", 0);
+    return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: machine.diverge_limit_m = '%s': "
+                      "allowed: a positive number (m)", c->path, kv->line, kv->value);
+  }
+  *method = (int)m;
+  grind_dyn_spec_init(spec);
+  char why[96];
+  snprintf(why, sizeof why, "machine.kind = %s", *kind);
+  if ((rc = conf_fixed(c, "machine.D", spec->D, 4, why, err, errsz)) < 0) return rc;
+  if ((rc = spec_of(c, spec, P, err, errsz)) < 0) return rc;
+  *rigid = 0;
+  return GRIND_OK;
+}
+
 int grind_runconf_structure(const grind_runconf* c, const grind_model* m, grind_dyn** dyn,
                             double* diverge_limit_m, char* err, size_t errsz) {
   if (!c || !m || !dyn || !diverge_limit_m)
     return grind_fail(err, errsz, GRIND_EINVAL, "grind_runconf_structure: NULL argument");
   *dyn = NULL;
   *diverge_limit_m = 1e-3;
-  const grind_runconf_kv* kk;
-  int rc = single(c, "machine.kind", &kk, err, errsz);
-  if (rc < 0 || !kk || !strcmp(kk->value, "none")) return rc;   /* rigid */
-  const char* kind = kk->value;
-  int (*spec_of)(const grind_runconf*, grind_dyn_spec*, parts*, char*, size_t) =
-      !strcmp(kind, "modal") ? spec_modal : !strcmp(kind, "dense") ? spec_dense
-      : !strcmp(kind, "sparse") ? spec_sparse : NULL;
-  if (!spec_of)
-    return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: machine.kind = '%.60s': allowed: none, "
-                      "modal, dense, sparse", c->path, kk->line, kind);
-  double method = GRIND_DYN_AUTO, limit = *diverge_limit_m;
-  if ((rc = conf_whole(c, "machine.method", GRIND_DYN_AUTO, GRIND_DYN_SUNDIALS_FIXED, NULL,
-                       &method, err, errsz)) < 0)
-    return rc;
-  if ((rc = conf_double(c, "machine.diverge_limit_m", &limit, 0, err, errsz)) < 0) return rc;
-  if (!(limit > 0)) {
-    const grind_runconf_kv* kv = grind_runconf_nth(c, "machine.diverge_limit_m", 0);
-    return grind_fail(err, errsz, GRIND_EINVAL, "%s:%d: machine.diverge_limit_m = '%s': "
-                      "allowed: a positive number (m)", c->path, kv->line, kv->value);
-  }
   grind_dyn_spec spec;
-  grind_dyn_spec_init(&spec);
-  char why[96];
-  snprintf(why, sizeof why, "machine.kind = %s", kind);
-  if ((rc = conf_fixed(c, "machine.D", spec.D, 4, why, err, errsz)) < 0) return rc;
   parts P = {NULL, NULL, NULL, NULL, NULL, NULL};
-  rc = spec_of(c, &spec, &P, err, errsz);
-  if (rc == GRIND_OK) {
+  int rigid, method;
+  double limit = *diverge_limit_m;
+  const char* kind = "";
+  int rc = structure_spec(c, &spec, &P, &rigid, &method, &limit, &kind, err, errsz);
+  if (rc == GRIND_OK && !rigid) {
     char e2[512];
-    rc = grind_dyn_make(&spec, m->cfg.dt_s, (int)method, dyn, e2, sizeof e2);
+    rc = grind_dyn_make(&spec, m->cfg.dt_s, method, dyn, e2, sizeof e2);
     if (rc < 0) {
       *dyn = NULL;
       rc = dyn_message(c, kind, rc, e2, err, errsz);
     }
   }
   parts_free(&P);
-  if (rc == GRIND_OK) *diverge_limit_m = limit;
+  if (rc == GRIND_OK && !rigid) *diverge_limit_m = limit;
   return rc;
 }
 
 /* ---- the loop and the setpoint source ------------------------------------------------ */
 
+/* The "effect" line of the effect a message names ("effects.NAME..." or "effect NAME:"),
+ * NULL when it names none. */
+static const grind_runconf_kv* effect_line_of(const grind_runconf* c, const char* msg) {
+  const char* p = !strncmp(msg, "effects.", 8) ? msg + 8 : !strncmp(msg, "effect ", 7) ? msg + 7
+                                                                                      : NULL;
+  if (!p) return NULL;
+  size_t n = strcspn(p, ".: =");
+  for (int j = 0; n && j < c->n; j++) {
+    const grind_runconf_kv* kv = &c->kv[j];
+    const char* v = kv->value;
+    while (*v == ' ' || *v == '\t') v++;
+    if (!strcmp(kv->key, "effect") && !strncmp(v, p, n) &&
+        (v[n] == 0 || v[n] == ' ' || v[n] == '\t'))
+      return kv;
+  }
+  return NULL;
+}
+
 int grind_runconf_loop(const grind_runconf* c, const grind_model* m, grind_loop_model* lm,
                        grind_dyn** dyn, char* err, size_t errsz) {
+  if (!c || !m || !lm || !dyn)
+    return grind_fail(err, errsz, GRIND_EINVAL, "grind_runconf_loop: NULL argument");
+  *dyn = NULL;
+  grind_dyn_spec spec;
+  parts P = {NULL, NULL, NULL, NULL, NULL, NULL};
+  int rigid, method;
   double limit = 1e-3;
-  int rc = grind_runconf_structure(c, m, dyn, &limit, err, errsz);
-  if (rc < 0) return rc;
+  const char* kind = "";
   char e2[512];
-  if ((rc = grind_loop_model_init(lm, m, *dyn, e2, sizeof e2)) < 0) {
+  int rc = structure_spec(c, &spec, &P, &rigid, &method, &limit, &kind, err, errsz);
+  if (rc < 0) goto done;
+  if ((rc = grind_loop_model_init(lm, m, NULL, e2, sizeof e2)) < 0) {
     grind_fail(err, errsz, rc, "%s: %s", c->path, e2);
-    goto fail;
+    goto done;
   }
-  lm->diverge_limit_m = limit;
+  if (!rigid) lm->diverge_limit_m = limit;
   for (int j = 0; j < c->n; j++) {   /* in file order: the order the effects act in */
     const grind_runconf_kv* kv = &c->kv[j];
     if (strcmp(kv->key, "effect") != 0) continue;
@@ -656,13 +697,25 @@ int grind_runconf_loop(const grind_runconf* c, const grind_model* m, grind_loop_
         (rc = grind_loop_add_effect(lm, d, si, e2, sizeof e2)) < 0) {
       grind_fail(err, errsz, rc, "%s:%d: effect = " VAL_FMT ": %s", c->path, kv->line,
                  VAL_ARG(kv->value), e2);
-      goto fail;
+      goto done;
     }
   }
-  return GRIND_OK;
-fail:
-  grind_dyn_free(*dyn);
-  *dyn = NULL;
+  /* The structure, as the effects make it (an extra mode): once, after they are in. */
+  if ((rc = grind_loop_make_structure(lm, rigid ? NULL : &spec, method, dyn, e2,
+                                      sizeof e2)) < 0) {
+    const grind_runconf_kv* kv = effect_line_of(c, e2);
+    if (kv)
+      grind_fail(err, errsz, rc, "%s:%d: effect = " VAL_FMT ": %s", c->path, kv->line,
+                 VAL_ARG(kv->value), e2);
+    else
+      dyn_message(c, kind, rc, e2, err, errsz);
+  }
+done:
+  parts_free(&P);
+  if (rc < 0) {
+    grind_dyn_free(*dyn);
+    *dyn = NULL;
+  }
   return rc;
 }
 

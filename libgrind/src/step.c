@@ -13,6 +13,10 @@
  * The solve is implicit because an explicit (previous-step) deflection diverges: the
  * z-buffer's stiffness dFn/d(delta) is l_c/(a dy) times Fn, some thousands of N/um,
  * far above any contact or machine stiffness.
+ *
+ * An energy scale (grind_step_scaled: the grit noise) multiplies the specific energy of
+ * eqs. 1, 3, 5 for the step, in the contact solve and in the final forces alike, so the
+ * deflection is that of the scaled force.
  */
 #include "internal.h"
 
@@ -26,11 +30,11 @@ static int pose_ok(const grind_pose* p) {
 
 /* Measures the footprint with the wheel lifted by x: g(x) = x - c Fn(x) and g'(x). */
 static double measure(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                      double omega, double c, double x, double* gp) {
+                      double omega, double ec, double c, double x, double* gp) {
   grind_output tmp;
   double dfn;
   grind_engage_cut(m, s, fp, (float)x, 0);
-  double f = grind_force_eval(m, s, fp, omega, &tmp, &dfn);
+  double f = grind_force_eval(m, s, fp, omega, ec, &tmp, &dfn);
   *gp = 1 - c * dfn;
   return x - c * f;
 }
@@ -41,9 +45,9 @@ static double measure(const grind_model* m, grind_state* s, const grind_footprin
  * previous step's lift) brackets the root, and Newton with bisection as a safeguard
  * finishes it, usually in one or two more measurements in a steady cut. */
 static double solve_contact(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                            double omega, double c, double x0) {
+                            double omega, double ec, double c, double x0) {
   double gp, x = x0 > 0 ? x0 : 0;
-  double g = measure(m, s, fp, omega, c, x, &gp);
+  double g = measure(m, s, fp, omega, ec, c, x, &gp);
   double lo, hi;
   if (g < 0) {
     lo = x;
@@ -60,7 +64,7 @@ static double solve_contact(const grind_model* m, grind_state* s, const grind_fo
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi); /* keep inside the bracket */
     double step = fabs(next - x);
     x = next;
-    g = measure(m, s, fp, omega, c, x, &gp);
+    g = measure(m, s, fp, omega, ec, c, x, &gp);
     if (g < 0) lo = x; else hi = x;
     if (step <= 1e-13) return x;
   }
@@ -68,9 +72,10 @@ static double solve_contact(const grind_model* m, grind_state* s, const grind_fo
   return x;
 }
 
-int grind_step_compliant(const grind_model* m, grind_state* s, const grind_pose* p,
-                         double extra_compliance) {
-  if (!pose_ok(p) || !(isfinite(extra_compliance) && extra_compliance >= 0)) {
+int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
+                      double extra_compliance, double ec) {
+  if (!pose_ok(p) || !(isfinite(extra_compliance) && extra_compliance >= 0) ||
+      !(isfinite(ec) && ec >= 0)) {
     s->warnings[GRIND_WARN_NONFINITE]++;
     s->trail_valid = 0;
     return GRIND_ENUMERIC;
@@ -84,15 +89,15 @@ int grind_step_compliant(const grind_model* m, grind_state* s, const grind_pose*
   double assumed = c > 0 ? fmax(0.0, s->prev_lift_m * (1 - 1e-3) - 1e-10) : 0.0;
   int engaged = grind_engage_prepare(m, s, p, assumed, &fp);
   if (engaged && c > 0) {
-    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, c, s->prev_lift_m);
+    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, s->prev_lift_m);
     if (fp.trimmed && lift < assumed) {
       grind_engage_prepare(m, s, p, -1, &fp);
-      lift = solve_contact(m, s, &fp, p->omega_rad_per_s, c, lift);
+      lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, lift);
     }
   }
   if (engaged) {
     grind_engage_cut(m, s, &fp, (float)lift, 1);
-    grind_force_eval(m, s, &fp, p->omega_rad_per_s, &s->raw, NULL);
+    grind_force_eval(m, s, &fp, p->omega_rad_per_s, ec, &s->raw, NULL);
     s->raw.contact_deflection_m = lift;
     s->removed_m3 += s->raw.mrr_m3_per_s * m->cfg.dt_s;
   }
@@ -110,6 +115,11 @@ int grind_step_compliant(const grind_model* m, grind_state* s, const grind_pose*
   return GRIND_OK;
 }
 
+int grind_step_compliant(const grind_model* m, grind_state* s, const grind_pose* p,
+                         double extra_compliance) {
+  return grind_step_scaled(m, s, p, extra_compliance, 1.0);
+}
+
 int grind_step(const grind_model* m, grind_state* s, const grind_pose* p) {
-  return grind_step_compliant(m, s, p, 0.0);
+  return grind_step_scaled(m, s, p, 0.0, 1.0);
 }

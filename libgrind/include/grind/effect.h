@@ -15,12 +15,18 @@
  * What an effect can do at a step (all hooks optional, none may allocate, all must be
  * deterministic: the co-simulation reproduces the offline run bit for bit):
  *   sees   before the process step: change what the process sees -- the pose (run-out,
- *          thermal growth, the drives' following error), the wheel speed (spindle droop)
- *          and the compliance in series with the contact (solved implicitly in the step);
+ *          thermal growth, the drives' following error), the wheel speed (spindle droop),
+ *          the compliance in series with the contact (solved implicitly in the step) and
+ *          the scale of the specific energy Ec of eqs. 1, 3, 5 (grit noise);
  *   force  before the process step: add a force on the structure (unbalance);
  *   after  after the process step: receive its load (forces, torque, power, removed
  *          volume) and update the effect's state (thermal growth, wheel wear, droop);
  *   reset  the initial state (NULL: all zeros).
+ * And once, before any step, when the loop's structure is made (grind_loop_make_structure,
+ * which grind_runconf_loop calls):
+ *   structure  change the machine's structure specification before grind_dyn_make
+ *          realises it (an extra structural mode): the loop's step never sees the hook,
+ *          only the structure it made.
  * An effect's parameters are constant (SI, in the order of its params); its state lives
  * in the loop's changing data (grind_loop_data), so it is saved, restored and reset with
  * the loop without any hook of its own.
@@ -28,6 +34,7 @@
 #ifndef GRIND_EFFECT_H
 #define GRIND_EFFECT_H
 
+#include "grind/dynamics.h"
 #include "grind/grind.h"
 
 #ifdef __cplusplus
@@ -35,6 +42,8 @@ extern "C" {
 #endif
 
 #define GRIND_EFFECT_MAX_PARAMS 8
+/* Modes a structure hook may append to a modal machine (see grind_effect_desc.structure). */
+#define GRIND_EFFECT_STRUCTURE_MODES 4
 
 /* One parameter: the configuration key (shop unit in its name, as every key is), its
  * unit, the factor that makes it SI, its allowed range and default in the key's unit. */
@@ -66,6 +75,9 @@ typedef struct grind_effect_ctx {
 typedef struct grind_seen {
   grind_pose pose;              /* wheel pose and wheel speed for the process */
   double compliance_m_per_N;    /* normal compliance in series with the contact */
+  double energy_scale;          /* factor on the specific energy Ec (eqs. 1, 3, 5), hence on
+                                 * Fn, Ft, the torque and the power (grind_step_scaled);
+                                 * 1 unless a sees hook multiplies it; >= 0 */
 } grind_seen;
 
 /* The process's load at a step, given to the after hooks. */
@@ -81,7 +93,8 @@ typedef struct grind_effect_desc {
   const char* name;             /* [effects.NAME] in the configuration */
   const char* summary;          /* one line */
   int order;                    /* application order: lower first (axes 10, wheel 20,
-                                 * workpiece 30, contact 40); ties by name */
+                                 * workpiece 30, contact and process 40, structure 50);
+                                 * ties by name */
   int nparams;
   const grind_effect_param* params;
   size_t state_bytes;           /* changing state, 0 for none (at most the loop's room) */
@@ -92,6 +105,18 @@ typedef struct grind_effect_desc {
   void (*sees)(const double* p, void* st, const grind_effect_ctx* c, grind_seen* s);
   void (*force)(const double* p, void* st, const grind_effect_ctx* c, double u[2]);
   void (*after)(const double* p, void* st, const grind_effect_ctx* c, const grind_load* l);
+  /* Once, when the loop's structure is made (grind_loop_make_structure; not in the step,
+   * so it may compute freely, but it must not keep pointers).  spec is the machine's
+   * specification as the effects before this one left it, NULL for a rigid machine (no
+   * structure: the hook can only accept it, returning 0, or refuse).  For a modal spec,
+   * spec->modes is room (writable; spec->nmodes in use) and room_n its capacity, at
+   * least GRIND_EFFECT_STRUCTURE_MODES more than spec->nmodes: the hook may change those
+   * modes and spec->D, and append modes (raising spec->nmodes).  For a dense or sparse
+   * spec the matrices are the caller's (read only), room is NULL and room_n 0: the hook
+   * may change spec->D, or refuse.  0, or GRIND_EINVAL with a message naming
+   * effects.NAME.KEY, the value and what is allowed. */
+  int (*structure)(const double* p, grind_dyn_spec* spec, grind_dyn_mode* room, int room_n,
+                   char* err, size_t errsz);
 } grind_effect_desc;
 
 /* The effects this library was built with, in application order (i < count). */

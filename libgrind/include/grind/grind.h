@@ -280,6 +280,14 @@ GRIND_API int grind_step(const grind_model* m, grind_state* s, const grind_pose*
 GRIND_API int grind_step_compliant(const grind_model* m, grind_state* s,
                                    const grind_pose* p, double extra_compliance_m_per_N);
 
+/* As grind_step_compliant, with the specific energy Ec of eqs. 1, 3, 5 multiplied by
+ * energy_scale for the step (the grit noise of the closed loop's effects): Fn, Ft, the
+ * torque and so the power scale with it, and the contact solve uses the scaled force.
+ * energy_scale = 1 gives grind_step_compliant's numbers bit for bit.  GRIND_ENUMERIC
+ * (skipped and counted, as a bad pose) when energy_scale is negative or not finite. */
+GRIND_API int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
+                                double extra_compliance_m_per_N, double energy_scale);
+
 /* ------------------------------------------------------------------------------------ */
 /* Pass programme (offline kinematics of a rigid machine)                                */
 /* ------------------------------------------------------------------------------------ */

@@ -11,9 +11,10 @@
  *      effects' forces are gathered (wheel unbalance);
  *   2. the structure's free displacement C x_k (known before the step) is added;
  *   3. the process steps with the structure's direct compliance D (and the effects'
- *      compliance) solved implicitly within the step (grind_step_compliant): an explicit,
- *      one-step-late coupling of a stiff feedthrough diverges, because the z-buffer
- *      reacts to a lift with thousands of N/um within one step;
+ *      compliance) solved implicitly within the step, with the effects' factor on the
+ *      specific energy (grind_step_scaled): an explicit, one-step-late coupling of a
+ *      stiff feedthrough diverges, because the z-buffer reacts to a lift with thousands
+ *      of N/um within one step;
  *   4. the effects' after hooks receive the step's load (forces, torque, power, removed
  *      volume); the process force plus the effects' forces advance the structure
  *      (x_{k+1}), and the wheel turns by omega dt.
@@ -21,11 +22,12 @@
  * The loop is a constant description (grind_loop_model: model, structure, effects with
  * their parameters) and its changing data (grind_loop_data: counters, pending forces and
  * every effect's state), as the process is a grind_model and a grind_state.  Adding an
- * effect never touches this step.  For the split daemons, grind_loop_begin (dynamics side:
- * steps 1-2) and grind_loop_end (dynamics side: step 4) bracket the process step (3) that
- * runs in the other daemon, and neither needs a process state; grind_loop_step runs all
- * three in one process, in the same order and with the same arithmetic, so both give the
- * same numbers bit for bit.
+ * effect never touches this step; an effect that changes the machine's structure (an
+ * extra mode) does so once, when the structure is made (grind_loop_make_structure).  For
+ * the split daemons, grind_loop_begin (dynamics side: steps 1-2) and grind_loop_end
+ * (dynamics side: step 4) bracket the process step (3) that runs in the other daemon, and
+ * neither needs a process state; grind_loop_step runs all three in one process, in the
+ * same order and with the same arithmetic, so both give the same numbers bit for bit.
  */
 #ifndef GRIND_LOOP_H
 #define GRIND_LOOP_H
@@ -67,6 +69,7 @@ typedef struct grind_loop_out {
   double disp_y_m, disp_z_m;    /* structural relative displacement at the step: C x_k + D u_k */
   double force_y_N, force_z_N;  /* total force on the structure: process + effects */
   double extra_compliance_m_per_N; /* the implicit compliance of the step (D and effects) */
+  double energy_scale;          /* the factor on the specific energy of the step (effects) */
 } grind_loop_out;
 
 /* The changing part of a closed loop (the structure's integrator state aside): counters,
@@ -86,6 +89,17 @@ typedef struct grind_loop_data {
 /* Sets up lm for the model and (optional) structure, no effects; allocates nothing. */
 GRIND_API int grind_loop_model_init(grind_loop_model* lm, const grind_model* m,
                                     grind_dyn* dyn, char* err, size_t errsz);
+/* Makes the loop's structure after its effects are registered: the machine's spec (NULL:
+ * a rigid machine) as the effects' structure hooks change it, each once, in their order
+ * (grind/effect.h; a modal spec's modes are copied first, spec itself is only read),
+ * realised with grind_dyn_make for the model's dt and method (enum grind_dyn_method).
+ * Sets lm->dyn and lm->D to the result and *out to it (grind_dyn_free it; NULL when the
+ * machine is rigid and stays so).  Without effects that have the hook this is
+ * grind_dyn_make(spec) itself.  Allocates (not for the step).  On error *out is NULL,
+ * lm->dyn unchanged, and err holds the hook's or grind_dyn_make's message. */
+GRIND_API int grind_loop_make_structure(grind_loop_model* lm, const grind_dyn_spec* spec,
+                                        int method, grind_dyn** out, char* err, size_t errsz);
+
 /* Registers effect d with SI parameters si (params' order; see grind_effect_params_si).
  * Effects act in the order they are registered.  GRIND_ERANGE (with a message) when
  * GRIND_LOOP_MAX_EFFECTS are in or their states do not fit GRIND_LOOP_STATE_DOUBLES;
@@ -117,7 +131,7 @@ GRIND_API int grind_loop_end(const grind_loop_model* lm, grind_loop_data* ld,
                              const grind_output* process_raw);
 
 /* One whole closed-loop step in one process: begin, the process step
- * (grind_step_compliant), end.  Returns 0; GRIND_ENUMERIC when the process refused the
+ * (grind_step_scaled with the compliance and energy scale begin gave), end.  Returns 0; GRIND_ENUMERIC when the process refused the
  * pose or end failed: the run must stop. */
 GRIND_API int grind_loop_step(const grind_loop_model* lm, grind_loop_data* ld,
                               grind_state* s, const grind_pose* cmd);

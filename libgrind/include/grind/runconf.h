@@ -123,9 +123,12 @@ GRIND_API int grind_runconf_structure(const grind_runconf* c, const grind_model*
                                       grind_dyn** dyn, double* diverge_limit_m, char* err,
                                       size_t errsz);
 
-/* The closed loop's constant part: grind_loop_model_init on the structure
- * (grind_runconf_structure: *dyn, grind_dyn_free it), its divergence limit, and every
- * "effect" line (grind_effect_parse) registered in file order.  On error *dyn is NULL. */
+/* The closed loop's constant part: grind_loop_model_init, every "effect" line
+ * (grind_effect_parse) registered in file order, then the structure the file describes
+ * (as grind_runconf_structure reads it) made through grind_loop_make_structure, so that
+ * the effects' structure hooks (an extra mode) change it first: *dyn, grind_dyn_free it;
+ * and its divergence limit.  A hook's refusal is said at its effect line.  On error *dyn
+ * is NULL. */
 GRIND_API int grind_runconf_loop(const grind_runconf* c, const grind_model* m,
                                  grind_loop_model* lm, grind_dyn** dyn, char* err,
                                  size_t errsz);
