@@ -48,3 +48,6 @@ grind_loop_test(loop_servo test_servo)
 grind_loop_test(loop_effects test_effects)
 # Setpoint sources: the programme's poses, times, segments and paths bit for bit.
 grind_loop_test(loop_source test_source)
+# The extra structural mode (effects/mode.c, the structure hook): static compliance, FRF
+# and steady force against closed forms, and its refusals.
+grind_loop_test(loop_mode test_mode)
