@@ -51,3 +51,6 @@ grind_loop_test(loop_source test_source)
 # The extra structural mode (effects/mode.c, the structure hook): static compliance, FRF
 # and steady force against closed forms, and its refusals.
 grind_loop_test(loop_mode test_mode)
+# Grit noise (effects/grit.c, the energy scale): the OU's mean, variance and lag-one
+# correlation in a long steady cut, reproducibility by seed.
+grind_loop_test(loop_grit test_grit)
