@@ -3,7 +3,8 @@
  *
  * registry:  every descriptor the library lists has a unique name, is found by it, comes
  *            in application order, has defaults inside its own ranges; an out-of-range
- *            key value is refused with effects.NAME.KEY, the value and the range.
+ *            key value is refused with effects.NAME.KEY, the value and the range; only the
+ *            extra mode changes the structure (test_mode.c), and nothing at the step.
  * parse:     the run configuration's "NAME KEY=VALUE ..." form: hexadecimal floats arrive
  *            bit for bit, a missing key takes its default, an unknown effect or key is
  *            refused naming what is known.
@@ -51,7 +52,7 @@ static void test_registry(void) {
   int n = grind_effect_count();
   CHECK(n >= 4);
   const char* expect[] = {"servo", "runout", "thermal", "unbalance", "wear", "droop",
-                          "compliance"};
+                          "compliance", "grit", "mode"};
   for (size_t i = 0; i < sizeof expect / sizeof expect[0]; i++) CHECK(grind_effect_find(expect[i]) != NULL);
   CHECK(grind_effect_find("no-such-effect") == NULL);
   for (int i = 0; i < n; i++) {
@@ -73,6 +74,13 @@ static void test_registry(void) {
   CHECK(grind_effect_at(n) == NULL && grind_effect_at(-1) == NULL);
   /* the servo before the wheel's effects: the axes' positions first */
   CHECK(grind_effect_find("servo")->order < grind_effect_find("unbalance")->order);
+  /* the only structure hook is the extra mode's; the step's hooks are not its */
+  for (int i = 0; i < n; i++) {
+    const grind_effect_desc* d = grind_effect_at(i);
+    CHECK((d->structure != NULL) == !strcmp(d->name, "mode"));
+  }
+  const grind_effect_desc* md = grind_effect_find("mode");
+  CHECK(!md->sees && !md->force && !md->after && md->state_bytes == 0);
 
   const grind_effect_desc* ub = grind_effect_find("unbalance");
   double bad[3] = {-1, 14, 0}, si[3];

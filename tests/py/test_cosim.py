@@ -48,8 +48,9 @@ direction_yz = [-0.2, 0.98]
 # compliant two-mode machine, every effect (servo feed drives, unbalance, run-out, and
 # thermal growth, wheel wear and spindle droop, which follow the step's load that the
 # dynamics daemon gets from the process daemon's answer, droop changing the wheel speed
-# the process sees; the fixture compliance along the table) and an initial waviness:
-# every path.
+# the process sees; the fixture compliance along the table; grit noise, whose factor on the
+# specific energy travels in axis_state_t) and an initial waviness: every path.  The modal
+# machine's tests add the extra structural mode (MODE), which the sparse one refuses.
 OVERRIDES = {"effects.servo.enabled": True, "workpiece.length_mm": 16.0,
              "workpiece.width_mm": 57.0, "programme.passes": 2, "programme.infeed_mm": 0.01,
              "effects.unbalance.enabled": True, "effects.unbalance.eccentricity_um": 80.0,
@@ -59,8 +60,11 @@ OVERRIDES = {"effects.servo.enabled": True, "workpiece.length_mm": 16.0,
              "effects.wear.enabled": True, "effects.wear.G_ratio": 5.0,
              "effects.droop.enabled": True, "effects.droop.rpm_per_Nm": 3.0,
              "effects.compliance.enabled": True, "effects.compliance.k_N_per_um": 40.0,
+             "effects.grit.enabled": True, "effects.grit.sigma": 0.1, "effects.grit.seed": 4.0,
              "workpiece.initial_waviness_um": 1.0,
              "workpiece.initial_waviness_wavelength_mm": 4.0}
+MODE = {"effects.mode.enabled": True, "effects.mode.f_Hz": 173.57, "effects.mode.zeta": 0.019,
+        "effects.mode.k_N_per_um": 88.34}
 
 SCRIPT = textwrap.dedent("""
     import json, sys
@@ -181,7 +185,7 @@ def test_restart_from_a_checkpoint_inside_a_segment_ends_as_offline(tmp_path):
 
 
 def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
-    out = _run(tmp_path)
+    out = _run(tmp_path, **MODE)
     assert out["steps"] > 1000
     assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim"
     # The surface, each stroke's profile and actual infeed (from the checkpoints the
@@ -267,7 +271,7 @@ def test_restarted_process_daemon_resumes_on_the_same_surface(tmp_path):
     # surface and every stroke's actual infeed equal the uninterrupted offline run, bit for
     # bit (the reference is sim.run, which never stops).
     out = _run(tmp_path, restart_in_stroke=1, **{"programme.passes": 3,
-                                                 "workpiece.length_mm": 60.0})
+                                                 "workpiece.length_mm": 60.0}, **MODE)
     rs = out["report"]["restarted"]
     assert rs["exit_status_of_killed"] == -9 and rs["waited_for"] == "stroke-0001.ckpt"
     assert out["strokes"] == 3

@@ -1,6 +1,9 @@
 """Effects from the configuration: [effects.NAME] sections derived from the library's
 registry, validated with the library's rules, and a load-dependent effect (thermal growth)
-in the simulator against its closed-form fixed point with eq. 13."""
+in the simulator against its closed-form fixed point with eq. 13; the extra structural
+mode (the machine file's static compliance kept, the steady force kept, its refusals) and
+grit noise (the Ornstein-Uhlenbeck statistics of Fn / Fn_nominal - 1, reproducible by
+seed) in ./grind sim."""
 
 from __future__ import annotations
 
@@ -142,3 +145,155 @@ def test_compliance_along_the_table_follows_its_fixed_point(profile):
         assert got[y0] == pytest.approx(fixed_point(y0), rel=0.01), (y0, got[y0], fixed_point(y0))
     softer_in_middle = got[L / 2] < got[0.2 * L]
     assert softer_in_middle == (profile == "middle")
+
+
+# ---- the extra structural mode and grit noise (effects/mode.c, effects/grit.c) ----
+
+def _paper_machine():
+    from pathlib import Path
+    return Path(__file__).resolve().parents[2] / "examples" / "machine_paper.toml"
+
+
+def _static_zz_of(machine: dict) -> tuple[float, float, float]:
+    """G_yy, G_yz, G_zz (um/N) of a machine file's modes and residual, in closed form:
+    sum of d d^T / k_r (d the unit direction, k_r the modal stiffness) plus the residual."""
+    g = np.array(machine["residual"]["compliance_um_per_N"], float)
+    for md in machine["mode"]:
+        d = np.array(md["direction_yz"], float)
+        d /= np.linalg.norm(d)
+        g = g + np.outer(d, d) / md["modal_stiffness_N_per_um"]
+    return g[0, 0], g[0, 1], g[1, 1]
+
+
+def test_mode_and_grit_run_in_sim_on_the_paper_machine(tmp_path):
+    """A TOML with [effects.mode] and [effects.grit] runs in ./grind sim --machine
+    examples/machine_paper.toml: the structure has the extra mode's two states, its static
+    Z compliance is the file's (closed form: sum of d_z^2 / k_r plus the residual) to 1e-9,
+    G_yy unchanged, G_yz scaled by sqrt(factor), factor = (G_zz - 1/k) / G_zz."""
+    mf = _paper_machine()
+    machine = tomllib.loads(mf.read_text())
+    gyy, gyz, gzz = _static_zz_of(machine)
+    k = 88.34
+    factor = (gzz - 1 / k) / gzz
+    p = _write(tmp_path, "[workpiece]\nlength_mm = 40.0\n"
+               "[effects.mode]\nenabled = true\nf_Hz = 173.57\nzeta = 0.019\n"
+               f"k_N_per_um = {k}\n"
+               "[effects.grit]\nenabled = true\nsigma = 0.08\ntau_s = 2e-4\nseed = 3\n")
+    out = tmp_path / "o"
+    r = grind_cli("sim", "--config", str(p), "--machine", str(mf), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    import json
+    s = json.loads((out / "summary.json").read_text())["machine"]
+    assert s["states"] == 2 * len(machine["mode"]) + 2
+    G = np.array(s["static_compliance_um_per_N"])
+    assert G[1, 1] == pytest.approx(gzz, rel=1e-9)
+    assert G[0, 0] == pytest.approx(gyy, rel=1e-9)
+    assert G[0, 1] == pytest.approx(gyz * math.sqrt(factor), rel=1e-9)
+    assert s["static_stiffness_z_N_per_um"] == pytest.approx(1 / gzz, rel=1e-9)
+
+
+@pytest.mark.parametrize("case", ["rigid", "soft", "dense"])
+def test_mode_refusals_name_the_key_and_write_nothing(tmp_path, case):
+    """The extra mode needs a modal machine file and must be stiffer than the whole
+    machine (1/k < G_zz); each refusal says so, exit 2, nothing written."""
+    args = ["--set", "effects.mode.enabled=true"]
+    if case == "soft":
+        args += ["--machine", str(_paper_machine()), "--set", "effects.mode.k_N_per_um=25"]
+        want = ["effects.mode.k_N_per_um = 25", "allowed is k_N_per_um > 30"]
+    elif case == "dense":
+        m = tmp_path / "dense.toml"
+        m.write_text("[machine]\nmethod = \"zoh\"\n[state_space]\n"
+                     "A = [[0.0, 1.0], [-4e6, -400.0]]\nB = [[0.0, 0.0], [0.0, 1.0]]\n"
+                     "C = [[0.0, 0.0], [1.0e-1, 0.0]]\n")
+        args += ["--machine", str(m)]
+        want = ["effects.mode", "dense state-space", "allowed: a modal machine file"]
+    else:
+        want = ["effects.mode", "rigid", "needs a machine file"]
+    out = tmp_path / "o"
+    r = grind_cli("sim", *args, "--out", str(out))
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    for w in want:
+        assert w in r.stderr, (w, r.stderr)
+    assert not out.exists()
+
+
+def _single_z_machine(tmp_path):
+    m = tmp_path / "z.toml"
+    m.write_text("[machine]\nmethod = \"zoh\"\n[residual]\n"
+                 "compliance_um_per_N = [[0.0, 0.0], [0.0, 0.0]]\n"
+                 "[[mode]]\nbody = \"wheel\"\nfrequency_hz = 100.0\ndamping_ratio = 0.05\n"
+                 "modal_stiffness_N_per_um = 30.0\ndirection_yz = [0.0, 1.0]\n")
+    return m
+
+
+def test_the_extra_mode_keeps_the_steady_force():
+    """One Z mode of 30 N/um (100 Hz, zeta 0.05): the steady force with the extra mode
+    (173.57 Hz, zeta 0.019, 88.34 N/um) equals the one without, since the static
+    compliance sets it; within what is left of the entry transient at the window's start,
+    e^{-zeta w t} of the slowest open-loop mode (the cut only adds damping), times Fn."""
+    import tempfile
+    from pathlib import Path
+    from grindtools import native
+    with tempfile.TemporaryDirectory() as d:
+        mf = _single_z_machine(Path(d))
+        base = {"machine.file": str(mf), "workpiece.length_mm": 100.0,
+                "workpiece.width_mm": B_MM, "filter.enabled": False}
+        fn = {}
+        for on in (False, True):
+            res = run_sim(dict(base, **{"effects.mode.enabled": on, "effects.mode.f_Hz": 173.57,
+                                         "effects.mode.zeta": 0.019,
+                                         "effects.mode.k_N_per_um": 88.34}))
+            y = res.records[:, native.REC_COLS.index("y_m")] * 1e3
+            sel = (y > 50.0) & (y < 90.0)
+            assert sel.sum() > 3000
+            fn[on] = float(res.records[sel, native.REC_COLS.index("fn_raw_N")].mean())
+            vw = res.si["table_speed_m_per_s"]
+    slow = min(0.05 * 2 * math.pi * 100.0, 0.019 * 2 * math.pi * 173.57)
+    settle = math.exp(-slow * (0.050 - 0.004) / vw)   # from 4 mm in to the window's start
+    assert settle < 2e-5
+    assert abs(fn[True] - fn[False]) <= settle * fn[False] + 1e-9 * fn[False], fn
+
+
+def _grit_run(seed: int | None, sigma: float = 0.08, tau: float = 2e-4):
+    over = {"workpiece.length_mm": 200.0, "workpiece.width_mm": B_MM,
+            "force.contact_stiffness_N_per_um": "inf", "filter.enabled": False}
+    if seed is not None:
+        over.update({"effects.grit.enabled": True, "effects.grit.sigma": sigma,
+                     "effects.grit.tau_s": tau, "effects.grit.seed": seed})
+    return run_sim(over)
+
+
+def test_grit_noise_has_the_ou_statistics_in_a_steady_cut():
+    """Rigid machine and contact: the removal is the pose's, so Fn / Fn_nominal - 1 =
+    sigma x_k, x the unit OU process sampled every dt.  Over the steady part (the wheel
+    fully in), its mean and variance against 0 and sigma^2, its lag-one correlation
+    against rho = e^{-dt/tau}, each within 5 standard errors of a stationary Gaussian
+    AR(1) over N samples: the mean's sigma sqrt((1 + rho) / ((1 - rho) N)) (N (1 - rho) /
+    (1 + rho) is the effective sample size), the variance's sigma^2 sqrt(2 (1 + rho^2) /
+    ((1 - rho^2) N)), the lag-one's sqrt((1 - rho^2) / N)."""
+    from grindtools import native
+    sigma, tau = 0.08, 2e-4
+    ref, got = _grit_run(None), _grit_run(1, sigma, tau)
+    c = native.REC_COLS
+    y = ref.records[:, c.index("y_m")] * 1e3
+    steady = (y > 5.0) & (y < 195.0)
+    e = got.records[steady, c.index("fn_raw_N")] / ref.records[steady, c.index("fn_raw_N")] - 1
+    ft = got.records[steady, c.index("ft_raw_N")] / ref.records[steady, c.index("ft_raw_N")] - 1
+    assert np.max(np.abs(ft - e)) < 1e-12                      # Ft scales as Fn
+    n = e.size
+    rho = math.exp(-got.si["dt_s"] / tau)
+    assert n > 15000
+    mean, var = float(e.mean()), float(e.var())
+    r1 = float(np.mean((e[1:] - mean) * (e[:-1] - mean)) / var)
+    assert abs(mean) <= 5 * sigma * math.sqrt((1 + rho) / ((1 - rho) * n))
+    assert abs(var - sigma ** 2) <= 5 * sigma ** 2 * math.sqrt(2 * (1 + rho ** 2) / ((1 - rho ** 2) * n))
+    assert abs(r1 - rho) <= 5 * math.sqrt((1 - rho ** 2) / n)
+
+
+def test_grit_is_reproducible_by_seed_and_seeds_differ():
+    from grindtools import native
+    col = native.REC_COLS.index("fn_raw_N")
+    a, b, c = (_grit_run(s).records[:, col] for s in (5, 5, 6))
+    assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
+    live = a > 0
+    assert np.mean(a[live] != c[live]) > 0.99
