@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import re
 import struct
+from pathlib import Path
 
 import pytest
 
@@ -71,6 +72,23 @@ def test_what_cosim_writes_reads_back_exactly():
     for name, _ in native.Config._fields_:
         if name in info["si"]:
             assert bits(float(getattr(m.cfg, name))) == bits(float(info["si"][name])), name
+
+
+def test_the_structure_of_a_run_conf_is_the_loops_with_the_extra_mode():
+    """What ./grind cosim's summary describes (RunConf.structure) is the structure the run
+    makes, the extra mode's two states in it, as ./grind sim's loop has it."""
+    from grindtools import machine, sim
+    mf = str(Path(__file__).resolve().parents[2] / "examples" / "machine_paper.toml")
+    cfg = config.load([], [("t", "workpiece.length_mm", 30.0), ("t", "workpiece.width_mm", 57.0),
+                           ("t", "machine.file", mf), ("t", "effects.mode.enabled", True)])
+    text, _, _ = plan.make(cfg)
+    rc = native.RunConf.from_text(text, "run.conf")
+    dyn = rc.structure(rc.model())
+    got = machine.Structure(machine.load(mf), dyn.handle)
+    loop = native.ClosedLoop(native.Process.from_runconf(rc), rc)
+    want = sim.structure_of(cfg, loop.dyn_handle)
+    assert got.info.nstates == want.info.nstates == 2 * 2 + 2
+    assert list(got.info.static_compliance) == list(want.info.static_compliance)
 
 
 def test_refusals_name_file_line_and_key(tmp_path):

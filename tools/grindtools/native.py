@@ -589,12 +589,14 @@ class RunConf:
         return cfg
 
     def structure(self, model: Model) -> "OwnedDyn | None":
-        """The machine's structure the file describes (grind_runconf_structure), None for
-        a rigid machine."""
-        h, limit = C.c_void_p(), C.c_double()
+        """The machine's structure as the run makes it (grind_runconf_loop: the file's
+        structure as its effects' structure hooks change it, the extra mode's), None for a
+        rigid machine."""
+        lm = _aligned(_bind_loop().grind_sizeof_loop_model())
+        h = C.c_void_p()
         err = C.create_string_buffer(1024)
-        if self._lib.grind_runconf_structure(self._h, C.byref(model), C.byref(h), C.byref(limit),
-                                             err, len(err)) != 0:
+        if self._lib.grind_runconf_loop(self._h, C.byref(model), lm, C.byref(h), err,
+                                        len(err)) != 0:
             raise GrindError(_text(err.value))
         return OwnedDyn(h) if h else None
 
