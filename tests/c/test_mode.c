@@ -17,8 +17,10 @@
  *            window's start by the slowest open-loop mode's decay e^{-zeta w t} (the
  *            process only adds damping), times the force itself.
  * refusals:  a rigid machine, a dense and a sparse machine, a mode softer than the whole
- *            machine (1/k >= G_zz), each with its message; nothing is made; the loop's
- *            structure without structure effects is grind_dyn_make's own (bit for bit).
+ *            machine (1/k >= G_zz), each with its message; nothing is made; a machine
+ *            the library refuses anyway is said at its mode's line, as without the effect;
+ *            the loop's structure without structure effects is grind_dyn_make's own (bit
+ *            for bit).
  */
 #include <stdlib.h>
 #include <string.h>
@@ -359,6 +361,14 @@ static void test_refusals(void) {
   CHECK(dyn == NULL);
   CHECK_MSG("r.conf:2: effect = 'mode'");
   CHECK_MSG("machine file");
+  grind_runconf_free(&c);
+  /* a machine refused anyway: said at its mode's line, as without the effect */
+  const char* bad = "machine.kind = modal\nmachine.D = 0 0 0 0\n"
+                    "mode = 0 0 100 -0.05 76 0 1 0 0 0 0\neffect = mode\n";
+  CHECK_EQ_INT(grind_runconf_parse(&c, bad, strlen(bad), "r.conf", err, sizeof err), GRIND_OK);
+  CHECK_EQ_INT(grind_runconf_loop(&c, &m, &lm, &dyn, err, sizeof err), GRIND_EINVAL);
+  CHECK(dyn == NULL);
+  CHECK_MSG("r.conf:3: mode 0 (wheel): zeta = -0.05");
   grind_runconf_free(&c);
 
   /* without structure effects the loop's structure is grind_dyn_make's, bit for bit */

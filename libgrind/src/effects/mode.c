@@ -55,9 +55,12 @@ static int structure(const double* p, grind_dyn_spec* spec, grind_dyn_mode* room
                       "extra mode scales a modal machine's modes and residual; allowed: a "
                       "modal machine file ([[mode]] lists and a residual)",
                       spec->kind == GRIND_DYN_DENSE ? "dense" : "sparse");
+  /* a machine the library refuses anyway: its own message (naming the mode, the matrix) */
+  int rc = grind_dyn_validate(spec, err, errsz);
+  if (rc < 0) return rc;
   double G[4];
   char e2[256];
-  int rc = grind_dyn_static_compliance(spec, G, e2, sizeof e2);
+  rc = grind_dyn_static_compliance(spec, G, e2, sizeof e2);
   if (rc < 0)
     return grind_fail(err, errsz, rc, "effects.mode: the machine's static compliance: %s", e2);
   const double gzz = G[3], ck = 1.0 / k;
