@@ -5,7 +5,8 @@ frame (Y feed/tangential, Z infeed/normal) either by modes, as a modal identific
 hammer test gives them, or directly as a state-space model; see docs/machine.md and
 examples/machine_paper.toml.  This module checks the file (naming the entry at fault);
 plan.make writes what it holds into the run configuration, which libgrind parses into
-its structure (grind_runconf_structure) for ./grind sim and the daemons alike.
+its structure (grind_runconf_loop, which also applies the effects' structure hooks: the
+extra mode) for ./grind sim and the daemons alike.
 """
 
 from __future__ import annotations
@@ -189,7 +190,8 @@ def _bind() -> C.CDLL:
 
 class Structure:
     """The figures of a structure libgrind made from a machine file (the run
-    configuration's: grind_runconf_loop or grind_runconf_structure), for the summary."""
+    configuration's loop, grind_runconf_loop, the effects' extra mode in it), for the
+    summary."""
 
     def __init__(self, mf: MachineFile, handle):
         self.mf = mf
