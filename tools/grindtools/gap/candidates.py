@@ -116,11 +116,25 @@ REFERENCE = {
 AMPLITUDE = {"gain_um_per_kW": 1, "G_ratio": -1, "rpm_per_Nm": 1, "k_N_per_um": -1}
 
 
+SPEC_GAP_BINS = 5      # the spectrum's gap: the log ratio at 5 x 7.8 = 39 Hz resolution
+
+
+def spectrum_gap(log_ratio: np.ndarray) -> float:
+    """The RMS over the band of the log spectral ratio averaged over SPEC_GAP_BINS
+    adjacent bins (a Welch-like resolution of about 40 Hz: a mode's signature is broad, the
+    estimate's own scatter falls by sqrt(SPEC_GAP_BINS))."""
+    n = len(log_ratio) // SPEC_GAP_BINS * SPEC_GAP_BINS
+    if n == 0:
+        return 0.0
+    m = log_ratio[:n].reshape(-1, SPEC_GAP_BINS).mean(axis=1)
+    return float(np.sqrt(np.mean(m ** 2)))
+
+
 class Problem:
     """A dataset, its cleaned passes and the simulator, for the fits."""
 
     def __init__(self, ds, cleaned, chain, *, dy_mm: float, return_s: float | None,
-                 nblocks: int = 8, spec_dy_mm: float = 0.01):
+                 nblocks: int = 8, spec_dy_mm: float = 0.02):
         self.ds, self.cleaned, self.chain = ds, cleaned, chain
         self.spec_dy_mm = spec_dy_mm
         self._meas_psd: dict = {}
@@ -145,17 +159,20 @@ class Problem:
                            for v in nominal]
 
     # ---- the simulator in the loop --------------------------------------------------
-    def simulate(self, effects: dict, k_scale: float, dy_mm: float | None = None):
+    def simulate(self, effects: dict, k_scale: float, dy_mm: float | None = None,
+                 first_only: bool = False):
         from . import model
         dy_mm = self.dy_mm if dy_mm is None else dy_mm
         key = (repr(sorted((k, tuple(sorted(v.items()))) for k, v in effects.items())),
-               round(k_scale, 12), dy_mm)
+               round(k_scale, 12), dy_mm, first_only)
         if key in self.cache:
             return self.cache[key]
         meta = dict(self.meta)
         nm = dict(meta["nominal_model"])
         nm["K_J_per_mm3"] = float(nm["K_J_per_mm3"]) * k_scale
         meta["nominal_model"] = nm
+        if first_only:
+            meta["passes"] = {**meta.get("passes", {}), "n_passes": 1}
         self.evaluations += 1
         sp = model.simulate(meta, effects, dy_mm=dy_mm, return_stroke_s=self.return_s,
                             keep_hz=self.keep_hz if dy_mm == self.dy_mm else self.spec_keep_hz)
@@ -164,33 +181,38 @@ class Problem:
         self.cache[key] = sp
         return sp
 
-    def views(self, effects: dict, k_scale: float, dy_mm: float | None = None) -> list[V.PassView]:
+    def views(self, effects: dict, k_scale: float, dy_mm: float | None = None,
+              first_only: bool = False) -> list[V.PassView]:
         from . import compare
-        return compare.views_of(self.ds, self.cleaned, self.simulate(effects, k_scale, dy_mm),
+        return compare.views_of(self.ds, self.cleaned,
+                                self.simulate(effects, k_scale, dy_mm, first_only),
                                 self.chain, self.masks)
 
     # ---- the spectrum: the simulation with grit noise beside the measured spectrum -----
-    def spectral_residual(self, effects: dict, parity: int) -> np.ndarray:
+    def spectral_residual(self, effects: dict, parity: int, seeds=None) -> np.ndarray:
+        """z of the log spectral ratio over the band, of the first pass (a structural
+        mode is the same in every pass; the rest of a campaign would only cost time)."""
+        seeds = GRIT_SEEDS if seeds is None else seeds
         key = parity
         if key not in self._meas_psd:
-            self._meas_psd[key] = [V.fold_psd(v, v.meas["fn"], parity) for v in self.nominal]
+            self._meas_psd[key] = [V.fold_psd(v, v.meas["fn"], parity) for v in self.nominal[:1]]
         meas = self._meas_psd[key]
         pm, ps, bands, km, ks = [], [], [], 0, 0
-        for seed in GRIT_SEEDS:
+        for seed in seeds:
             eff = dict(effects)
             eff["grit"] = {"sigma": GRIT_SIGMA, "tau_s": GRIT_TAU_S, "seed": seed}
-            pv = self.views(eff, self.k_nominal, self.spec_dy_mm)
+            pv = self.views(eff, self.k_nominal, self.spec_dy_mm, first_only=True)[:1]
             for i, v in enumerate(pv):
                 f, p, k = V.fold_psd(v, v.sim["fn"], None)
                 if f is None or meas[i][0] is None:
                     continue
-                if seed == GRIT_SEEDS[0]:
+                if seed == seeds[0]:
                     pm.append(meas[i][1])
                     bands.append(V.spectrum_band(f, v.rate_hz, v.wheel_hz))
-                    ps.append(p / len(GRIT_SEEDS))
+                    ps.append(p / len(seeds))
                     km += meas[i][2]
                 else:
-                    ps[i] = ps[i] + p / len(GRIT_SEEDS)
+                    ps[i] = ps[i] + p / len(seeds)
                 ks += k
         if not pm:
             return np.zeros(0)
@@ -201,21 +223,18 @@ class Problem:
     def _fit_mode(self, spec: "Spec") -> "Fit":
         ev0 = self.evaluations
         base = self.spectral_residual({}, 0)
-        # the signature: where the log ratio stands highest (smoothed over 3 bins)
-        f_axis = self._band_freqs()
-        sm = np.convolve(base, np.ones(3) / 3, mode="same") if len(base) > 3 else base
-        f0 = float(f_axis[int(np.argmax(sm))]) if len(sm) else 150.0
+        # the signature: the mode's frequency from a coarse grid (the coupled system's peak
+        # of the spectral ratio is not at the mode's own frequency), one seed
         best = None
-        for zeta in (0.02, 0.05):
-            for k in (40.0, 100.0, 250.0):
-                vals = {"f_Hz": f0, "zeta": zeta, "k_N_per_um": k}
-                try:
-                    r = self.spectral_residual({"mode": vals}, 0)
-                except Exception:
-                    continue
-                c = float(r @ r)
-                if best is None or c < best[0]:
-                    best = (c, vals)
+        for f0 in np.geomspace(80.0, 500.0, 8):
+            vals = {"f_Hz": float(f0), "zeta": 0.03, "k_N_per_um": 80.0}
+            try:
+                r = self.spectral_residual({"mode": vals}, 0, GRIT_SEEDS[:1])
+            except Exception:
+                continue
+            c = float(r @ r)
+            if best is None or c < best[0]:
+                best = (c, vals)
         vals0 = best[1] if best else {"f_Hz": f0, "zeta": 0.03, "k_N_per_um": 100.0}
         x0 = [math.log(vals0[k]) for k in spec.keys]
 
@@ -243,7 +262,7 @@ class Problem:
         r_ho = self.spectral_residual({"mode": vals}, 1)
         f = Fit("mode", "spectrum", vals, se, self.k_nominal, float(np.sum(sol.fun ** 2)),
                 float(np.sum(r_ho ** 2)), len(r_ho), 3,
-                float(np.sqrt(np.mean(r_ho ** 2)) * self.spec_sd), self.evaluations - ev0)
+                spectrum_gap(r_ho * self.spec_sd), self.evaluations - ev0)
         f.label = "mode"
         f.views = None
         return f
@@ -289,7 +308,7 @@ class Problem:
         the band (1; of the simulation with `effects` and grit)."""
         if view == "spectrum":
             z = self.spectral_residual(effects or {}, parity)
-            return float(np.sqrt(np.mean(z ** 2)) * self.spec_sd) if len(z) else 0.0
+            return spectrum_gap(z * self.spec_sd)
         r = self.residual(view, pv, parity)
         if view == "mean":
             return float(np.sqrt(np.mean(r ** 2)) * self.sigma_mean)
@@ -310,6 +329,7 @@ class Problem:
                              x[0] / K_PRIOR)
         sol = optimize.least_squares(res, [0.0], diff_step=1e-3, x_scale=[0.01])
         ks = math.exp(sol.x[0])
+        self.k_nominal = ks
         pv = self.views({}, ks)
         out = {}
         for view in ("mean", "line"):
@@ -318,8 +338,7 @@ class Problem:
         if self.has_grit():
             r_ho = self.spectral_residual({}, 1)
             out["spectrum"] = (float(np.sum(r_ho ** 2)), len(r_ho),
-                               float(np.sqrt(np.mean(r_ho ** 2)) * self.spec_sd)
-                               if len(r_ho) else 0.0)
+                               spectrum_gap(r_ho * self.spec_sd))
         self.k_nominal = ks
         self.nominal_calibrated = pv
         f = Fit("none", "mean", {}, {}, ks, float(np.sum(sol.fun ** 2)), out["mean"][0],

@@ -77,7 +77,7 @@ def cmd_gap(args: argparse.Namespace) -> int:
                 r = {"dataset": futs[fut], "error": f"{type(e).__name__}: {e}"}
             results.append(r)
             msg = r.get("error") or (f"verdict {r['verdict']}, gap {r['gap_before']:.3g} -> "
-                                     f"{r['gap_after']:.3g} N, {r['wall_s']:.0f} s")
+                                     f"{r['gap_after']:.3g} {r['gap_unit']}, {r['wall_s']:.0f} s")
             print(f"gap: [{len(results)}/{len(futs)}] {futs[fut]}: {msg}", file=sys.stderr,
                   flush=True)
     finally:
@@ -85,7 +85,8 @@ def cmd_gap(args: argparse.Namespace) -> int:
         if cluster is not None:
             cluster.close()
     out.mkdir(parents=True, exist_ok=True)
-    cols = ["dataset", "verdict", "gap_before", "gap_after", "noise_floor", "wall_s", "error"]
+    cols = ["dataset", "verdict", "gap_before", "gap_after", "noise_floor", "gap_unit", "wall_s",
+            "error"]
     with open(out / "gaps.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()

@@ -127,9 +127,12 @@ def config_layer(meta: dict, *, dy_mm: float = 0.01, effects: dict | None = None
 
 def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
              return_stroke_s: float | None = None, keep_hz: float = 200.0,
-             workdir: str | Path | None = None) -> list[SimPass]:
+             grit: dict | None = None, workdir: str | Path | None = None) -> list[SimPass]:
     """The dataset's passes simulated on its nominal model plus `effects`
-    ({name: {key: value}}, the library's [effects.NAME] keys); one SimPass per pass."""
+    ({name: {key: value}}, the library's [effects.NAME] keys) and, if given, grit noise
+    (the library's [effects.grit] keys: sigma, tau_s, seed); one SimPass per pass."""
+    if grit:
+        effects = {**(effects or {}), "grit": dict(grit)}
     from .. import config as cfgmod
     from .. import sim
     text = machine_toml(meta)

@@ -170,7 +170,7 @@ def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
     if view == "spectrum":      # of the simulation with grit noise, at the fits' K
         g_before = pb.gap(view, None, 1, {})
         g_after = pb.gap(view, None, 1, effects)
-        noise_floor = pb.spec_sd        # the log ratio's own scatter, from the segment count
+        noise_floor = pb.spec_sd / math.sqrt(CA.SPEC_GAP_BINS)  # the estimate's own scatter
     else:
         g_before = pb.gap(view, views_before, 1)
         g_after = pb.gap(view, views_after, 1)
@@ -208,6 +208,7 @@ def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
     report.pictures(out, ds, views0, views_before, views_after, pb, winner)
     result["wall_s"] = round(time.monotonic() - t_start, 2)
     report.write_json(out / "gap.json", result)
-    log(f"gap: {ds.name}: verdict {verdict}; held-out gap {g_before:.3g} -> {g_after:.3g} N "
-        f"(noise {noise_floor:.3g} N); {result['wall_s']:.1f} s")
+    unit = "" if view == "spectrum" else " N"
+    log(f"gap: {ds.name}: verdict {verdict}; held-out gap {g_before:.3g} -> {g_after:.3g}{unit} "
+        f"(noise {noise_floor:.3g}{unit}); {result['wall_s']:.1f} s")
     return result

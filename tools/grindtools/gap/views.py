@@ -196,23 +196,29 @@ def spectrum_band(f: np.ndarray, rate_hz: float, wheel_hz: float) -> np.ndarray:
     hi = min(SPEC_BAND_HZ[1], 0.8 * rate_hz / 2)
     band = (f >= SPEC_BAND_HZ[0]) & (f <= hi)
     res = 1.0 / SPEC_SEG_S
-    for h in range(1, 40):
-        band &= np.abs(f - h * wheel_hz) > 1.5 * res
+    for h in range(1, 4):           # the wheel's line and its first harmonics (unbalance)
+        band &= np.abs(f - h * wheel_hz) > 1.01 * res
     return band
 
 
 def spectral_z(meas: list, model: list, k_meas: int, k_model: int, band) -> np.ndarray:
     """z of the log ratio of two spectra (each the mean of k periodograms: ln has variance
     about 1/k), over the band, after the model's scale g^2 and white floor N0 are fitted
-    (non-negative least squares, relative weights)."""
-    from scipy.optimize import nnls
+    (least squares on the log ratio)."""
+    from scipy.optimize import least_squares
     pm, ps = np.concatenate([m[b] for m, b in zip(meas, band)]), np.concatenate(
         [s[b] for s, b in zip(model, band)])
     if len(pm) == 0:
         return np.zeros(0)
-    w = 1.0 / pm
-    A = np.column_stack([ps * w, w])
-    c, _ = nnls(A, np.ones_like(pm))
-    pmod = A @ c / w
+    lpm = np.log(np.maximum(pm, 1e-300))
+    ps = np.maximum(ps, 1e-300)
+
+    def res(x):     # in the log domain, where the scatter is the same at every level
+        return lpm - np.log(math.exp(x[0]) * ps + math.exp(x[1]))
+
+    g0 = float(np.median(pm / ps))
+    sol = least_squares(res, [math.log(g0), math.log(max(1e-6 * g0 * float(np.median(ps)),
+                                                          1e-300))])
+    pmod = math.exp(sol.x[0]) * ps + math.exp(sol.x[1])
     sd = math.sqrt(1.0 / max(k_meas, 1) + 1.0 / max(k_model, 1))
     return np.log(pm / np.maximum(pmod, 1e-300)) / sd
