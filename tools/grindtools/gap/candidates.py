@@ -62,7 +62,7 @@ class Spec:
 
 
 LOG = (math.log, math.exp)
-K_PRIOR = 0.01
+K_PRIOR = 0.005
 # the spectrum view's simulations: grit noise as a real process has it (the specific
 # energy fluctuating as a unit Ornstein-Uhlenbeck process; its level is a nuisance fitted
 # with the white floor, so GRIT_SIGMA only sets the simulation's), with fixed seeds so that

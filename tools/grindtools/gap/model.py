@@ -159,14 +159,15 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
 
 
 def passes_of(res, cfg) -> list[SimPass]:
-    """A sim.run result's cutting strokes as SimPasses in the dataset's frame."""
+    """A sim.run result's cutting strokes as SimPasses in the dataset's frame (the return
+    strokes between them left out: the wheel is lifted, nothing is measured)."""
     from .. import sim
     rec = res.records
     col = sim.COLUMNS.index
     spin = int(cfg["wheel"]["spin"])
     out = []
     for k, pr in enumerate(res.passes):
-        r = rec[rec[:, col("pass")] == pr.stroke.index]
+        r = rec[(rec[:, col("pass")] == pr.stroke.index) & (rec[:, col("returning")] == 0)]
         out.append(SimPass(index=k + 1, t_s=r[:, col("t_s")], y_mm=r[:, col("y_m")] * 1e3,
                            fn_N=r[:, col("fz_N")], ft_N=-spin * r[:, col("fy_N")],
                            fn_process_N=r[:, col("fn_N")], ft_process_N=r[:, col("ft_N")],

@@ -178,6 +178,7 @@ def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
             np.sqrt(np.mean(np.square(pb.sigma_line))))
     result = {
         "dataset": str(path), "name": ds.name, "kind": ds.kind, "verdict": verdict,
+        "winner_label": winner.label if winner else None,
         "view": {"mean": "10 Hz mean force (Fn), held-out blocks",
                  "line": "line at the wheel frequency (Fn, Ft), held-out blocks",
                  "spectrum": "log PSD ratio measured/simulated (Fn) over "
