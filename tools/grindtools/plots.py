@@ -60,6 +60,11 @@ def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: flo
     waviness under raking light on the real part (the paper's Fig. 6)."""
     from matplotlib.colors import LightSource
     nx, ny = heights_m.shape
+    width_m = nx * dx_m
+    if nx < 2:   # a strip one column wide (./grind gap's): shade it as two equal columns
+        heights_m = np.repeat(heights_m, 2, axis=0)
+        dx_m = width_m / 2
+        nx = 2
     z = heights_m * 1e6
     # remove the best plane so that the relief shows waviness, not the infeed
     X, Y = np.meshgrid(np.arange(nx) * dx_m, np.arange(ny) * dy_m, indexing="ij")
@@ -73,7 +78,7 @@ def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: flo
                       dy=dx_m * 1e6)
     fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
     ax.imshow(np.transpose(shaded, (1, 0, 2)), origin="lower", aspect="auto",
-              extent=(0, ny * dy_m * 1e3, 0, nx * dx_m * 1e3))
+              extent=(0, ny * dy_m * 1e3, 0, width_m * 1e3))
     ax.set_xlabel("Y, table feed (mm)")
     ax.set_ylabel("X, traverse (mm)")
     ax.set_title(title + f"  (deviation from plane: {dev.min():.2f} .. {dev.max():.2f} um)")

@@ -116,12 +116,12 @@ REFERENCE = {
 AMPLITUDE = {"gain_um_per_kW": 1, "G_ratio": -1, "rpm_per_Nm": 1, "k_N_per_um": -1}
 
 
-SPEC_GAP_BINS = 5      # the spectrum's gap: the log ratio at 5 x 7.8 = 39 Hz resolution
+SPEC_GAP_BINS = 8      # the spectrum's gap: the log ratio at 8 x 7.8 = 62.5 Hz resolution
 
 
 def spectrum_gap(log_ratio: np.ndarray) -> float:
     """The RMS over the band of the log spectral ratio averaged over SPEC_GAP_BINS
-    adjacent bins (a Welch-like resolution of about 40 Hz: a mode's signature is broad, the
+    adjacent bins (a Welch-like resolution of 62.5 Hz: a mode's signature is broad, the
     estimate's own scatter falls by sqrt(SPEC_GAP_BINS))."""
     n = len(log_ratio) // SPEC_GAP_BINS * SPEC_GAP_BINS
     if n == 0:
@@ -227,14 +227,15 @@ class Problem:
         # of the spectral ratio is not at the mode's own frequency), one seed
         best = None
         for f0 in np.geomspace(80.0, 500.0, 8):
-            vals = {"f_Hz": float(f0), "zeta": 0.03, "k_N_per_um": 80.0}
-            try:
-                r = self.spectral_residual({"mode": vals}, 0, GRIT_SEEDS[:1])
-            except Exception:
-                continue
-            c = float(r @ r)
-            if best is None or c < best[0]:
-                best = (c, vals)
+            for k0 in (45.0, 90.0, 180.0):
+                vals = {"f_Hz": float(f0), "zeta": 0.03, "k_N_per_um": k0}
+                try:
+                    r = self.spectral_residual({"mode": vals}, 0, GRIT_SEEDS[:1])
+                except Exception:       # softer than the machine: refused by the library
+                    continue
+                c = float(r @ r)
+                if best is None or c < best[0]:
+                    best = (c, vals)
         vals0 = best[1] if best else {"f_Hz": f0, "zeta": 0.03, "k_N_per_um": 100.0}
         x0 = [math.log(vals0[k]) for k in spec.keys]
 
