@@ -1,6 +1,6 @@
 """The measurement chain of a force record, both ways (docs/gapdata.md, "Sampling chain").
 
-The chain the datasets went through (/work/shared/gapdata/README.md):
+The chain the datasets went through (docs/gapdata.md):
 
     force at the dynamometer
       + amplifier offset and linear drift (reset at the start of each pass record)

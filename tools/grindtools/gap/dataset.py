@@ -4,7 +4,7 @@ Three kinds of input, one result:
 
   measured  a dataset folder: measured.csv (t_s, y_mm, fn_N, ft_N, pass) and meta.json
             (operating point, passes, wheel, workpiece, nominal model, sampling chain,
-            columns), as /work/shared/gapdata/dsNN;
+            columns), as the measured datasets of docs/gapdata.md;
   lcmlog    the LCM log of a ./grind cosim run (DIR/cosim.lcmlog, or the file itself); the
             run folder's summary.json gives the resolved configuration;
   simrun    a ./grind sim run folder (forces.csv + summary.json).

@@ -3,7 +3,7 @@ none), made with this project's simulator and the measurement chain of chain.mea
 
   1. meta.json is written first, in the shared datasets' schema: the operating point and
      passes asked for, the paper's wheel, workpiece and nominal model (as in
-     /work/shared/gapdata/dsNN), the sampling chain (record rate 2, 2.5 or 5 kHz drawn from
+     the measured datasets of docs/gapdata.md), the sampling chain (record rate 2, 2.5 or 5 kHz drawn from
      the seed unless --rate-hz; the FIR of 20 x decimation + 1 taps, Hamming, cut-off at
      the record's Nyquist frequency, zero delay);
   2. grindtools.gap.model.simulate(meta, effects={NAME: {KEY: VALUE}} ({} for "none"),
@@ -370,7 +370,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "the measurement chain of the shared datasets (10 kHz DAQ, white noise, an\n"
             "amplifier drift reset at each pass with an offset, a zero-delay FIR and\n"
             "decimation, EMI spikes in some records) and write DIR/measured.csv and\n"
-            "DIR/meta.json exactly as /work/shared/gapdata/dsNN, plus the dataset's key\n"
+            "DIR/meta.json in the measured-dataset format (docs/gapdata.md), plus the dataset's key\n"
             "(effect, parameters, what was drawn) into --labels (default DIR/labels.json).\n"
             "What is not given is drawn from --seed."))
     p.add_argument("--effect", required=True, metavar="NAME",
