@@ -45,10 +45,8 @@ CASES = {
 CHECKED = {"thermal": ("gain_um_per_kW", "tau_s"), "wear": ("G_ratio",),
            "droop": ("rpm_per_Nm", "inertia_kg_m2"), "compliance": ("k_N_per_um",),
            "unbalance": ("eccentricity_um",),
-           # the mode's f, zeta and k trade off against each other in a pass's spectrum (the
-           # fit names it and closes the gap, but its parameters are not yet identified to
-           # 30 %: docs/gap.md, Limits); checked: the verdict and the gap only
-           "mode": ()}
+           # the mode's damping is not identified from one pass (docs/gap.md, Limits)
+           "mode": ("f_Hz", "k_N_per_um")}
 
 
 @pytest.fixture(scope="module")

@@ -220,6 +220,28 @@ class Problem:
         self.spec_sd = math.sqrt(1.0 / max(kmean, 1) + 1.0 / max(ksim, 1))
         return V.spectral_z(pm, ps, kmean, ksim, bands)
 
+    def entry_residual(self, effects: dict) -> np.ndarray:
+        """The first pass's entry transient (from 10 ms before the first contact to 150 ms
+        after it), band-passed to the spectrum's band: the entry's step excites the
+        structure, and its ring-down carries a mode's frequency and damping; sampled at the
+        band's Nyquist interval, divided by the band-passed residual's level over the
+        steady part (grit and amplifier noise).  Simulated without grit (deterministic)."""
+        from scipy import signal
+        v0 = self.nominal[0]
+        hi = min(V.SPEC_BAND_HZ[1], 0.8 * v0.rate_hz / 2)
+        sos = signal.butter(4, [V.SPEC_BAND_HZ[0] / (v0.rate_hz / 2), hi / (v0.rate_hz / 2)],
+                            btype="band", output="sos")
+        v = self.views(effects, self.k_nominal, self.spec_dy_mm, first_only=True)[0]
+        r = signal.sosfiltfilt(sos, v.residual())
+        c = np.flatnonzero(v0.contact)
+        t0 = v0.t_s[c[0]]
+        win = (v0.t_s >= t0 - 0.01) & (v0.t_s < t0 + 0.15)
+        step = max(1, int(v0.rate_hz / (2 * hi)))
+        if not hasattr(self, "_entry_sigma"):
+            rn = signal.sosfiltfilt(sos, self.nominal[0].residual())
+            self._entry_sigma = float(np.std(rn[v0.steady])) or 1.0
+        return r[win][::step] / self._entry_sigma
+
     def _fit_mode(self, spec: "Spec") -> "Fit":
         ev0 = self.evaluations
         base = self.spectral_residual({}, 0)
@@ -230,7 +252,8 @@ class Problem:
             for k0 in (45.0, 90.0, 180.0):
                 vals = {"f_Hz": float(f0), "zeta": 0.03, "k_N_per_um": k0}
                 try:
-                    r = self.spectral_residual({"mode": vals}, 0, GRIT_SEEDS[:1])
+                    r = np.concatenate([self.spectral_residual({"mode": vals}, 0, GRIT_SEEDS[:1]),
+                                        self.entry_residual({"mode": vals})])
                 except Exception:       # softer than the machine: refused by the library
                     continue
                 c = float(r @ r)
@@ -244,9 +267,12 @@ class Problem:
 
         n = len(base)
 
-        def res(x):
+        n += len(self.entry_residual({}))
+
+        def res(x):       # the training fold's spectrum and the entry transient
             try:
-                return self.spectral_residual({"mode": values(x)}, 0)
+                e = {"mode": values(x)}
+                return np.concatenate([self.spectral_residual(e, 0), self.entry_residual(e)])
             except Exception:
                 return np.full(n, 30.0)
 
