@@ -649,13 +649,16 @@ class RunConf:
         """FNV-1a-64 of the bytes (what the daemons put in run_control_t.config_hash)."""
         return int(self._lib.grind_runconf_hash(self._h))
 
+    def _fill(self, fn, out):
+        """Calls a grind_runconf_X(c, &out, err, errsz) reader; GrindError with its message."""
+        err = C.create_string_buffer(1024)
+        if fn(self._h, C.byref(out), err, len(err)) != 0:
+            raise GrindError(_text(err.value))
+        return out
+
     def config(self) -> Config:
         """The cfg.* keys over the defaults, as numbers (no model validation)."""
-        cfg = Config()
-        err = C.create_string_buffer(1024)
-        if self._lib.grind_runconf_config(self._h, C.byref(cfg), err, len(err)) != 0:
-            raise GrindError(_text(err.value))
-        return cfg
+        return self._fill(self._lib.grind_runconf_config, Config())
 
     def structure(self, model: Model) -> "OwnedDyn | None":
         """The machine's structure as the run makes it (grind_runconf_loop: the file's
@@ -675,16 +678,8 @@ class RunConf:
 
     def return_between_strokes(self) -> Return:
         """return.time_s and return.clear_z_m (grind_runconf_return; {0, 0}: none)."""
-        r = Return()
-        err = C.create_string_buffer(1024)
-        if self._lib.grind_runconf_return(self._h, C.byref(r), err, len(err)) != 0:
-            raise GrindError(_text(err.value))
-        return r
+        return self._fill(self._lib.grind_runconf_return, Return())
 
     def model(self) -> Model:
         """The model the daemons run (grind_runconf_model: config, then grind_model_make)."""
-        m = Model()
-        err = C.create_string_buffer(1024)
-        if self._lib.grind_runconf_model(self._h, C.byref(m), err, len(err)) != 0:
-            raise GrindError(_text(err.value))
-        return m
+        return self._fill(self._lib.grind_runconf_model, Model())

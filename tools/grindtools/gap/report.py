@@ -62,6 +62,17 @@ def rerun(model_path: Path):
     return model.passes_of(res, cfg)
 
 
+def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> None:
+    import matplotlib.pyplot as plt
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def pictures(out: Path, ds, views0, before, after, pb, winner) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -77,13 +88,9 @@ def pictures(out: Path, ds, views0, before, after, pb, winner) -> None:
             ax.plot(v.y_mm[m], lp[m], color=col, lw=1, alpha=0.5 + 0.5 * (i == 0),
                     label=lab if i == 0 else None)
     ax.axhspan(-sig, sig, color="0.85", label="noise (1 sd, 10 Hz)")
-    ax.set_xlabel("table position y (mm)")
-    ax.set_ylabel("Fn residual, 10 Hz low-pass (N)")
-    ax.set_title(f"{ds.name}: measured - simulated along the table (every pass)")
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "residual_y.png", dpi=110)
-    plt.close(fig)
+    _save(fig, ax, out / "residual_y.png", "table position y (mm)",
+          "Fn residual, 10 Hz low-pass (N)",
+          f"{ds.name}: measured - simulated along the table (every pass)")
     # across passes
     fig, ax = plt.subplots(figsize=(6, 4))
     for vs, lab, col in ((before, "nominal", "C3"), (after, f"corrected ({name})", "C0")):
@@ -93,15 +100,11 @@ def pictures(out: Path, ds, views0, before, after, pb, winner) -> None:
         err = [sig / math.sqrt((mv.pass_index == k).sum()) for k in ps]
         ax.errorbar(ps, means, yerr=err, marker="o", color=col, label=lab, capsize=3)
     ax.axhline(0, color="0.5", lw=0.8)
-    ax.set_xlabel("pass")
-    ax.set_ylabel("mean Fn residual (N)")
-    ax.set_title(f"{ds.name}: residual across passes")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "residual_passes.png", dpi=110)
-    plt.close(fig)
-    # in frequency
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    _save(fig, ax, out / "residual_passes.png", "pass", "mean Fn residual (N)",
+          f"{ds.name}: residual across passes")
+    # in frequency: the residual's spectrum, and the log ratio measured/simulated with grit
+    # noise (the spectrum view) where the library has grit
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(9, 7))
     for vs, lab, col in ((before, "nominal", "C3"), (after, f"corrected ({name})", "C0")):
         ps_all = []
         for v in vs:
@@ -113,13 +116,19 @@ def pictures(out: Path, ds, views0, before, after, pb, winner) -> None:
             ax.semilogy(f, np.mean(ps_all, axis=0), color=col, lw=1, label=lab)
     ax.axvline(views0[0].wheel_hz, color="0.5", ls=":", label="wheel frequency")
     ax.set_xlim(0, min(800, views0[0].rate_hz / 2))
-    ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("Fn residual PSD (N²/Hz)")
-    ax.set_title(f"{ds.name}: residual spectrum")
+    ax.set_title(f"{ds.name}: residual spectrum (top), log PSD ratio held out (bottom)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "residual_spectrum.png", dpi=110)
-    plt.close(fig)
+    if pb.has_grit():
+        f = pb._band_freqs()
+        effects = {winner.name: winner.effect_keys()} if winner is not None else {}
+        for eff, lab, col in (({}, "nominal", "C3"), (effects, f"corrected ({name})", "C0")):
+            z = pb.spectral_residual(eff, 1) * pb.spec_sd
+            if len(z) == len(f):
+                ax2.plot(f, z, color=col, lw=1, marker=".", label=lab)
+        ax2.axhspan(-pb.spec_sd, pb.spec_sd, color="0.85", label="scatter (1 sd)")
+    _save(fig, ax2, out / "residual_spectrum.png", "frequency (Hz)",
+          "ln(measured / simulated PSD)", "")
     # overlay
     fig, ax = plt.subplots(figsize=(10, 4.5))
     for i, (v0, v1) in enumerate(zip(before, after)):
