@@ -113,3 +113,27 @@ def test_gap_bad_input_names_the_file(tmp_path):
     assert r.returncode == 2
     assert "measured.csv" in r.stderr and "fn_N" in r.stderr, r.stderr
     assert not (tmp_path / "out" / "gap.json").exists()
+
+
+def test_gap_config_and_machine_replace_the_nominal_model(tmp_path):
+    """--machine replaces the metadata's modes (the corrected model.toml runs on it) and a
+    --config section outside the nominal model is refused naming the file and section."""
+    import tomllib
+    from grindtools.gap import make
+    make.make(tmp_path / "d", "none", {}, seed=9, infeed_mm=0.01, table_speed_m_per_min=15,
+              wheel_rpm=1322, passes=1)
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "tools"))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[grid]\ndy_mm = 0.02\n")
+    r = subprocess.run([sys.executable, "-m", "grindtools", "gap", str(tmp_path / "d"),
+                        "--out", str(tmp_path / "o1"), "--config", str(bad)],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 2 and "bad.toml" in r.stderr and "[grid]" in r.stderr, r.stderr
+    mfile = ROOT / "examples" / "machine_paper.toml"
+    r = subprocess.run([sys.executable, "-m", "grindtools", "gap", str(tmp_path / "d"),
+                        "--out", str(tmp_path / "o2"), "--machine", str(mfile)],
+                       capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    cfg = tomllib.loads((tmp_path / "o2" / "model.toml").read_text())
+    assert Path(cfg["machine"]["file"]) == mfile.resolve()
+    assert not (tmp_path / "o2" / "machine.toml").exists()

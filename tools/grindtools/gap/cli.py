@@ -23,18 +23,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("measured", nargs="+", help="dataset folders, LCM logs or run folders")
     p.add_argument("--out", required=True, help="output folder (one subfolder per dataset "
                    "when there are several)")
+    p.add_argument("--config", action="append", default=[], metavar="FILE",
+                   help="a ./grind sim config whose [force], [machine], [effects], [filter] "
+                   "replace the metadata's nominal model (repeatable)")
+    p.add_argument("--machine", default=None, metavar="FILE",
+                   help="a machine file (docs/machine.md) instead of the metadata's modes")
     p.add_argument("--scheduler", default=None, help="address of a Dask scheduler "
                    "(default: a local cluster when there are several datasets)")
     p.add_argument("--workers", type=int, default=0, help="local cluster workers (default: cores)")
     p.set_defaults(func=cmd_gap)
 
 
-def _one(path: str, out: str) -> dict:
+def _one(path: str, out: str, config_files=(), machine=None) -> dict:
+    from .. import config as cfgmod
     from . import run
     from .dataset import DatasetError
     try:
-        return run.analyse(path, out)
-    except DatasetError as e:
+        return run.analyse(path, out, config_files=config_files, machine_file=machine)
+    except (DatasetError, cfgmod.ConfigError) as e:
         return {"dataset": path, "error": str(e)}
 
 
@@ -47,7 +53,8 @@ def cmd_gap(args: argparse.Namespace) -> int:
     if len(args.measured) == 1 and not args.scheduler:
         try:
             from . import run
-            run.analyse(args.measured[0], out)
+            run.analyse(args.measured[0], out, config_files=args.config,
+                        machine_file=args.machine)
         except DatasetError as e:
             print(f"grind gap: error: {e}", file=sys.stderr)
             return 2
@@ -68,7 +75,7 @@ def cmd_gap(args: argparse.Namespace) -> int:
         client = Client(cluster)
     results = []
     try:
-        futs = {client.submit(_one, m, str(out / nm), pure=False): m
+        futs = {client.submit(_one, m, str(out / nm), args.config, args.machine, pure=False): m
                 for m, nm in zip(args.measured, names)}
         for fut in as_completed(futs):
             try:

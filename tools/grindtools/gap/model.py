@@ -122,7 +122,52 @@ def config_layer(meta: dict, *, dy_mm: float = 0.01, effects: dict | None = None
         eff["unbalance"] = {"eccentricity_um": unb}
     for name, keys in eff.items():
         layer["effects"][name] = {"enabled": True, **keys}
+    over = meta.get("_override", {}).get("layer", {})
+    for sec, keys in over.items():
+        if sec == "effects":
+            for name, kv in keys.items():
+                layer["effects"].setdefault(name, {}).update(kv)
+        else:
+            layer.setdefault(sec, {}).update(keys)
+    if meta.get("_override", {}).get("machine_file"):
+        layer["machine"]["file"] = meta["_override"]["machine_file"]
     return layer
+
+
+#: the sections of a --config file that may change the nominal model (the passes, the
+#: strip and the grid are the dataset's)
+OVERRIDE_SECTIONS = ("force", "machine", "effects", "filter")
+
+
+def with_overrides(meta: dict, config_files=(), machine_file: str | None = None) -> dict:
+    """The dataset's meta with a user's nominal model over its own: --config files
+    (./grind sim configs; their [force], [machine], [effects], [filter] sections) and
+    --machine (a machine file instead of the metadata's modes).  ConfigError names the
+    file and the section or entry at fault."""
+    import copy
+    from .. import config as cfgmod
+    out = copy.deepcopy(meta)
+    layer: dict = {}
+    for f in config_files or ():
+        doc = cfgmod.read_toml(f)
+        for sec, keys in doc.items():
+            if sec not in OVERRIDE_SECTIONS:
+                raise cfgmod.ConfigError(
+                    f"{f}: [{sec}]: ./grind gap takes the nominal model's sections only "
+                    f"({', '.join('[' + s + ']' for s in OVERRIDE_SECTIONS)}); the passes, "
+                    "the workpiece and the grid are the dataset's")
+            if sec == "effects":
+                for name, kv in keys.items():
+                    layer.setdefault("effects", {}).setdefault(name, {}).update(kv)
+            else:
+                layer.setdefault(sec, {}).update(keys)
+    mfile = machine_file or layer.get("machine", {}).get("file")
+    if mfile:
+        from .. import machine
+        machine.load(mfile)                  # checked now, with the file's own messages
+        mfile = str(Path(mfile).resolve())
+    out["_override"] = {"layer": layer, "machine_file": mfile or None}
+    return out
 
 
 def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
@@ -135,7 +180,7 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
         effects = {**(effects or {}), "grit": dict(grit)}
     from .. import config as cfgmod
     from .. import sim
-    text = machine_toml(meta)
+    text = None if meta.get("_override", {}).get("machine_file") else machine_toml(meta)
     tmp = None
     mfile = ""
     if text is not None:

@@ -119,7 +119,7 @@ def decide(base: CA.Fit, fits: list[CA.Fit]) -> tuple[CA.Fit | None, list[dict]]
 
 def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
             fit_dy_mm: float = FIT_DY_MM, final_dy_mm: float = FINAL_DY_MM,
-            log=None) -> dict:
+            config_files=(), machine_file: str | None = None, log=None) -> dict:
     from . import compare, report
     if chain is None:
         from . import chain
@@ -130,6 +130,9 @@ def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ds = dataset.read(path)
+    if config_files or machine_file:     # the user's nominal model over the metadata's
+        from . import model as _model
+        ds.meta = _model.with_overrides(ds.meta, config_files, machine_file)
     cleaned = chain.clean(ds)
     log(f"gap: {ds.name}: {len(ds.passes)} pass(es) at {ds.rate_hz:g} Hz, read and cleaned")
     from . import model
@@ -142,6 +145,22 @@ def analyse(path: str | Path, out: str | Path, *, chain=None, dataset=None,
     # the nominal model as given, on the held-out blocks
     gap_before = {v: pb.gap(v, views0, 1) for v in ("mean", "line")}
     base = pb.fit_nominal()
+    if pb.has_grit():               # the spectrum's shape, the nominal model's (training fold)
+        lr = pb.spectral_residual({}, 0) * pb.spec_sd
+        f = pb._band_freqs()
+        g, n = CA.spectrum_gap(lr), pb.spec_sd / math.sqrt(CA.SPEC_GAP_BINS)
+        nb = len(lr) // CA.SPEC_GAP_BINS * CA.SPEC_GAP_BINS
+        if nb:
+            m = lr[:nb].reshape(-1, CA.SPEC_GAP_BINS).mean(axis=1)
+            fc = f[:nb].reshape(-1, CA.SPEC_GAP_BINS).mean(axis=1)
+            i = int(np.argmax(np.abs(m)))
+            findings.append({
+                "view": "spectrum", "what": "log PSD ratio measured/simulated (with grit)",
+                "rms_log_ratio": g, "noise": n, "z": g / n, "significant": bool(g > 2 * n),
+                "largest_at_Hz": float(fc[i]), "largest_log_ratio": float(m[i]),
+                "words": f"the spectrum's shape departs by {g:.2f} (RMS of the log ratio at "
+                         f"62.5 Hz resolution) against {n:.2f} of scatter, most at "
+                         f"{fc[i]:.0f} Hz ({m[i]:+.2f})"})
     fits = []
     for spec in CA.spec_list(ds.meta):
         t0 = time.monotonic()
