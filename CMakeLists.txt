@@ -30,6 +30,10 @@ endif()
 
 include(GNUInstallDirs)
 add_subdirectory(libgrind)
+# The CAN layer and the userspace bus (daemons/can/, docs/can.md): POSIX only, no LCM.
+if(UNIX)
+  add_subdirectory(daemons/can)
+endif()
 # LCM co-simulation (lcmtypes/, daemons/): only where Debian's liblcm-dev is installed
 # (it has no CMake config; lcm.pc requires glib-2.0).
 find_package(PkgConfig)
