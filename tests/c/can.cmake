@@ -1,0 +1,16 @@
+# The CAN layer's C tests (daemons/can), named can_*: the socketcand text codec; and
+# grind-can-peer, a member of a bus through gd_can.h for tests/py/test_canbus.py.
+if(TARGET grind_can)
+  add_executable(test_can_text ${CMAKE_CURRENT_LIST_DIR}/test_can_text.c)
+  target_link_libraries(test_can_text PRIVATE grind_can)
+  target_compile_options(test_can_text PRIVATE -Werror)
+  foreach(case parse_valid parse_malformed format reader bits)
+    add_test(NAME can_text_${case} COMMAND test_can_text ${case})
+  endforeach()
+  add_executable(grind-can-peer ${CMAKE_CURRENT_LIST_DIR}/can_peer.c)
+  target_link_libraries(grind-can-peer PRIVATE grind_can)
+  target_compile_options(grind-can-peer PRIVATE -Werror)
+  add_test(NAME can_canbus_help COMMAND grind-canbus --help)
+  add_test(NAME can_canbus_bad_bitrate COMMAND grind-canbus bus0 --bitrate 0)
+  set_tests_properties(can_canbus_bad_bitrate PROPERTIES WILL_FAIL TRUE)
+endif()
