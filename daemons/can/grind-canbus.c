@@ -59,6 +59,7 @@ static struct {
   long bitrate;
   int window_us, hold_us;
   size_t outcap;
+  int sndbuf; /* SO_SNDBUF of a member's socket (65536); 0: the kernel's */
   bus buses[MAX_BUSES];
   int nbuses;
   client cl[MAX_MEMBERS];
@@ -204,7 +205,9 @@ static void distribute(int from, const gd_can_frame* f, int64_t now) {
   for (int i = 0; i < H.ncl; i++) {
     client* c = &H.cl[i];
     if (i == from || c->state != ST_RAW || c->bus != src->bus) continue;
-    if (enqueue(c, line, (size_t)n) != 0) {
+    /* full: hand what it holds to the kernel first (the buffer is the overflow of the
+     * socket's own), then drop if it still does not fit */
+    if (enqueue(c, line, (size_t)n) != 0 && (flush_out(c, now) != 0 || enqueue(c, line, (size_t)n) != 0)) {
       c->dropped++;
       b->dropped_slow++;
       H.dropped_slow++;
@@ -287,6 +290,7 @@ static void accept_one(int lfd, int64_t now) {
   }
   int one = 1;
   setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  if (H.sndbuf > 0) setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &H.sndbuf, sizeof H.sndbuf);
   client* c = &H.cl[H.ncl];
   memset(c, 0, sizeof *c);
   c->out = malloc(H.outcap);
@@ -305,12 +309,14 @@ static void accept_one(int lfd, int64_t now) {
 static void usage(FILE* f) {
   fprintf(f,
           "usage: grind-canbus NAME [NAME...] [--port P] [--bitrate B] [--window-ms W]\n"
-          "                    [--outbuf BYTES] [--join-hold-ms H]\n"
+          "                    [--outbuf BYTES] [--sndbuf BYTES] [--join-hold-ms H]\n"
           "The userspace virtual CAN bus: a socketcand-protocol hub on 127.0.0.1:P (29536;\n"
           "0: any free port) carrying the buses NAME...  Each frame goes in order to every\n"
           "other member of its bus.  Bus load against B bit/s (1000000), peak over windows of\n"
           "W ms (10); a member's output buffer holds BYTES (65536), then its frames are\n"
-          "dropped and counted; a new member gets frames H ms (20) after its rawmode ok.\n"
+          "dropped and counted; before it, the kernel's socket buffer (SO_SNDBUF) of --sndbuf\n"
+          "BYTES (65536; 0: the kernel's own, which grows to MBs); a new member gets frames\n"
+          "H ms (20) after its rawmode ok.\n"
           "SIGUSR1: one JSON status line on stdout (also at exit, SIGINT/SIGTERM).  docs/can.md\n");
 }
 
@@ -329,6 +335,7 @@ int main(int argc, char** argv) {
   H.window_us = 10000;
   H.hold_us = 20000;
   H.outcap = 65536;
+  H.sndbuf = 65536;
   for (int i = 1; i < argc; i++) {
     const char* a = argv[i];
     long v;
@@ -347,6 +354,7 @@ int main(int argc, char** argv) {
       else if (!strcmp(a, "--bitrate")) bad = num_arg(val, 1000, 1000000, &v), H.bitrate = v;
       else if (!strcmp(a, "--window-ms")) bad = num_arg(val, 1, 10000, &v), H.window_us = (int)v * 1000;
       else if (!strcmp(a, "--outbuf")) bad = num_arg(val, 256, 1 << 24, &v), H.outcap = (size_t)v;
+      else if (!strcmp(a, "--sndbuf")) bad = num_arg(val, 0, 1 << 24, &v), H.sndbuf = (int)v;
       else if (!strcmp(a, "--join-hold-ms")) bad = num_arg(val, 0, 1000, &v), H.hold_us = (int)v * 1000;
       else {
         fprintf(stderr, "grind-canbus: unknown option %s\n", a);
@@ -355,7 +363,7 @@ int main(int argc, char** argv) {
       }
       if (bad) {
         fprintf(stderr, "grind-canbus: bad value for %s: '%s' (port 0..65535, bitrate 1000..1000000 bit/s, "
-                        "window 1..10000 ms, outbuf 256..16777216 bytes, join hold 0..1000 ms)\n", a, val);
+                        "window 1..10000 ms, outbuf 256..16777216 bytes, sndbuf 0..16777216, join hold 0..1000 ms)\n", a, val);
         return 2;
       }
       continue;
