@@ -442,3 +442,27 @@ def test_c_backend_bad_urls():
                        ("socketcand:127.0.0.1:29536/bad name", "bus name")]:
         r = subprocess.run([str(PEER), url], capture_output=True, text=True, timeout=20)
         assert r.returncode == 3 and words in r.stderr, (url, r.stderr)
+
+
+def test_grind_canbus_command_prints_the_address_and_carries_frames():
+    p = subprocess.Popen(["bash", str(ROOT / "grind"), "canbus", "cmdbus", "--port", "0",
+                          "--bitrate", "500000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, cwd=ROOT)
+    try:
+        line = p.stdout.readline()
+        m = re.search(r"socketcand:127\.0\.0\.1:(\d+)/cmdbus .*port=(\d+), channel='cmdbus'.*500000 bit/s",
+                      line)
+        assert m and m.group(1) == m.group(2), line
+        port = int(m.group(1))
+        a = can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="cmdbus")
+        peer = Peer(f"socketcand:127.0.0.1:{port}/cmdbus")
+        time.sleep(0.1)
+        a.send(can.Message(arbitration_id=0x7E0, is_extended_id=False, data=b"\x02\x01\x0c"))
+        assert peer.recv(5.0) == (False, 0x7E0, b"\x02\x01\x0c")
+        a.shutdown()
+        peer.close()
+    finally:
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=10)
+    final = json.loads(out.strip().splitlines()[-1])
+    assert final["bitrate"] == 500000 and final["buses"][0]["frames"] == 1
