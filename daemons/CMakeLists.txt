@@ -25,3 +25,15 @@ foreach(d grind-processd grind-dynamicsd)
   target_compile_options(${d} PRIVATE -Werror)
   install(TARGETS ${d} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endforeach()
+
+# The CANopen drive node (CiA 301 + 402) on CAN frames, no bus (docs/canopen.md), and
+# co-eds, which writes its EDS and dumps a node's dictionary from the same table.
+add_library(grind_canopen STATIC canopen/od.c canopen/nmt.c canopen/sdo.c canopen/pdo.c
+                                 canopen/emcy.c canopen/heartbeat.c canopen/cia402.c
+                                 canopen/node.c)
+target_include_directories(grind_canopen PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/canopen)
+target_compile_options(grind_canopen PRIVATE -Werror)
+target_link_libraries(grind_canopen PUBLIC m)
+add_executable(co-eds canopen/co_eds.c)
+target_link_libraries(co-eds PRIVATE grind_canopen)
+target_compile_options(co-eds PRIVATE -Werror)
