@@ -13,3 +13,18 @@ if(TARGET grind_daemon_common)
   add_test(NAME daemons_processd_bad_config COMMAND grind-processd --config /nonexistent.conf)
   set_tests_properties(daemons_processd_bad_config PROPERTIES WILL_FAIL TRUE)
 endif()
+# The CANopen drive node (daemons/canopen, docs/canopen.md) at frame level, canopen_*;
+# canopen_eds_current: the committed EDS is what co-eds makes of the one table.
+if(TARGET grind_canopen)
+  add_executable(test_canopen ${CMAKE_CURRENT_LIST_DIR}/test_canopen.c)
+  target_link_libraries(test_canopen PRIVATE grind_canopen)
+  target_compile_options(test_canopen PRIVATE -Werror)
+  foreach(case nmt heartbeat sdo aborts malformed pdo_map pdo_sync states following
+               sync_loss spindle table)
+    add_test(NAME canopen_${case} COMMAND test_canopen ${case})
+  endforeach()
+  add_test(NAME canopen_eds_current
+           COMMAND ${CMAKE_COMMAND} -DEDS_TOOL=$<TARGET_FILE:co-eds>
+                   -DEDS_FILE=${PROJECT_SOURCE_DIR}/daemons/canopen/grind-drive.eds
+                   -P ${CMAKE_CURRENT_LIST_DIR}/eds_current.cmake)
+endif()
