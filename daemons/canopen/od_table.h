@@ -99,7 +99,7 @@
   X(ABORT_CONN_OPT, 0x6007, 0, I16, RW, 0, 3, 0, 3, 0, NULL, "Abort connection option code") \
   X(ERROR_CODE, 0x603F, 0, U16, RO, 1, 0, CO_LIM_NONE, 0, NULL, "Error code")              \
   X(CONTROLWORD, 0x6040, 0, U16, RW, 1, 0, CO_LIM_NONE, 0, NULL, "Controlword")            \
-  X(STATUSWORD, 0x6041, 0, U16, RO, 1, 0, CO_LIM_NONE, 0, NULL, "Statusword")              \
+  X(STATUSWORD, 0x6041, 0, U16, RO, 1, 0x0240, CO_LIM_NONE, 0, NULL, "Statusword")              \
   X(QUICKSTOP_OPT, 0x605A, 0, I16, RW, 0, 2, 0, 6, 0, NULL, "Quick stop option code")      \
   X(FAULT_REACT_OPT, 0x605E, 0, I16, RW, 0, 2, 0, 2, 0, NULL, "Fault reaction option code") \
   X(MODES, 0x6060, 0, I8, RW, 1, 8, CO_LIM_NONE, 0, NULL, "Modes of operation")            \
