@@ -13,7 +13,17 @@ import pytest
 
 from conftest import eq13_fn
 
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "gapdata"
+def _shared() -> Path:
+    import os
+    root = Path(__file__).resolve().parents[2]
+    for c in ([Path(os.environ["GAPDATA_DIR"])] if os.environ.get("GAPDATA_DIR") else []) + [
+            root.parent / "shared" / "gapdata", Path("/work/shared/gapdata")]:
+        if (c / "labels.json").is_file():
+            return c
+    return root.parent / "shared" / "gapdata"
+
+
+SHARED = _shared()
 
 
 def _meta(name: str) -> dict:
@@ -41,10 +51,8 @@ def test_rigid_strip_gives_eq13_and_the_dynamometer_frame():
     angle b on the arc, 0 < b < phi): Fz = sum(fn cos b - ft sin b) lies between
     Fn (cos phi - sin phi / mu) and Fn, and the tangential sum(ft cos b + fn sin b) above
     Ft by less than Fn sin phi."""
-    from grindtools.gap import model
-    meta = _meta("ds01") if SHARED.is_dir() else None
-    if meta is None:
-        pytest.skip("no shared metadata to start from")
+    from grindtools.gap import chain, make, model
+    meta = make.build_meta("rigid", 0.005, 10.0, 1490.0, 1, None, chain.MeasureSpec())
     meta["nominal_model"]["machine_modes"] = {}
     meta["nominal_model"]["contact_stiffness_N_per_um"] = math.inf
     sp = model.simulate(meta, dy_mm=0.01)[0]
