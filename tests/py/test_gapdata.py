@@ -505,34 +505,19 @@ def test_bad_column_units(good, col, kind):
     _expect(good, "measured.csv", f"column '{col}'", kind, "'fn_N', in N")
 
 
-def test_bad_non_numeric_value(good):
+@pytest.mark.parametrize("pass_, offset, col, value, what", [
+    (2, 10, 2, "12.5.3", "fn_N = '12.5.3' is not a number"),
+    (2, 10, 3, "abc", "ft_N = 'abc' is not a number"),
+    (3, 5, 2, "nan", "fn_N is NaN"),
+], ids=["non_numeric", "text", "nan"])
+def test_bad_value(good, pass_, offset, col, value, what):
     L = _lines(good)
-    i = _first_line_of_pass(good, 2) + 10
+    i = _first_line_of_pass(good, pass_) + offset
     f = L[i - 1].split(",")
-    f[2] = "12.5.3"
+    f[col] = value
     L[i - 1] = ",".join(f)
     _put_lines(good, L)
-    _expect(good, "measured.csv", f"line {i} (pass 2)", "fn_N = '12.5.3' is not a number")
-
-
-def test_bad_text_value(good):
-    L = _lines(good)
-    i = _first_line_of_pass(good, 2) + 10
-    f = L[i - 1].split(",")
-    f[3] = "abc"
-    L[i - 1] = ",".join(f)
-    _put_lines(good, L)
-    _expect(good, "measured.csv", f"line {i} (pass 2)", "ft_N = 'abc' is not a number")
-
-
-def test_bad_nan(good):
-    L = _lines(good)
-    i = _first_line_of_pass(good, 3) + 5
-    f = L[i - 1].split(",")
-    f[2] = "nan"
-    L[i - 1] = ",".join(f)
-    _put_lines(good, L)
-    _expect(good, "measured.csv", f"line {i} (pass 3)", "fn_N is NaN")
+    _expect(good, "measured.csv", f"line {i} (pass {pass_})", what)
 
 
 def test_bad_time_not_increasing(good):

@@ -460,16 +460,20 @@ class ClosedLoop:
     def __del__(self) -> None:
         self.close()
 
-    def run_pass(self, p: Pass, k0: int, k1: int, t0: float) -> np.ndarray:
-        rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
-        n = _bind_loop().grind_loop_run_pass(self._lm, self._ld, self.proc._state, C.byref(p),
-                                             k0, k1, t0, rec.ctypes.data_as(C.POINTER(C.c_double)))
+    def _check(self, n: int) -> None:
+        """A negative count from the loop: where it stopped and why."""
         if n < 0:
             head = LoopDataHead.from_buffer(self._ld)
             raise GrindError(f"closed loop stopped at t = {head.t_s:.6f} s (loop step "
                              f"{head.step}): {lib().grind_strerror(int(n)).decode()}; "
                              "the structure's displacement left machine.diverge_limit_mm or "
                              "was not finite: the coupling went unstable")
+
+    def run_pass(self, p: Pass, k0: int, k1: int, t0: float) -> np.ndarray:
+        rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
+        n = _bind_loop().grind_loop_run_pass(self._lm, self._ld, self.proc._state, C.byref(p),
+                                             k0, k1, t0, rec.ctypes.data_as(C.POINTER(C.c_double)))
+        self._check(n)
         return rec
 
 
@@ -480,12 +484,7 @@ class ClosedLoop:
         rec = np.empty((k1 - k0, len(REC_COLS)), dtype=np.float64)
         n = _bind_loop().grind_source_run(self._lm, self._ld, self.proc._state, src.ptr, k0, k1,
                                           rec.ctypes.data_as(C.POINTER(C.c_double)))
-        if n < 0:
-            head = LoopDataHead.from_buffer(self._ld)
-            raise GrindError(f"closed loop stopped at t = {head.t_s:.6f} s (loop step "
-                             f"{head.step}): {lib().grind_strerror(int(n)).decode()}; "
-                             "the structure's displacement left machine.diverge_limit_mm or "
-                             "was not finite: the coupling went unstable")
+        self._check(n)
         if n != k1 - k0:
             raise GrindError(f"the setpoint source ended at step {k0 + n}, before step {k1}")
         return rec
