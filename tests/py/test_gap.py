@@ -137,3 +137,26 @@ def test_gap_config_and_machine_replace_the_nominal_model(tmp_path):
     cfg = tomllib.loads((tmp_path / "o2" / "model.toml").read_text())
     assert Path(cfg["machine"]["file"]) == mfile.resolve()
     assert not (tmp_path / "o2" / "machine.toml").exists()
+
+
+def test_gap_on_a_simulator_run_finds_its_unbalance(tmp_path):
+    """A ./grind sim run folder as the measured input: the nominal model is the run's
+    without its effects, so the run's 60 um wheel unbalance is what the workflow must find
+    (no noise in a simulated record: the views' noise floor, a 0.1 % share of the force,
+    keeps the two discretisations' own difference from being a finding)."""
+    run = tmp_path / "run"
+    r = subprocess.run([str(ROOT / "grind"), "sim", "--out", str(run), "--infeed-mm", "0.01",
+                        "--table-speed-m-per-min", "10", "--machine",
+                        str(ROOT / "examples" / "machine_paper.toml"), "--unbalance-um", "60"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "tools"))
+    r = subprocess.run([sys.executable, "-m", "grindtools", "gap", str(run), "--out",
+                        str(tmp_path / "gap")], capture_output=True, text=True, env=env,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    g = json.loads((tmp_path / "gap" / "gap.json").read_text())
+    assert g["verdict"] == "unbalance", g["candidates"]
+    cand = next(c for c in g["candidates"] if c["name"] == "unbalance")
+    assert cand["params"]["eccentricity_um"] == pytest.approx(60.0, rel=0.05)
+    assert g["gap_after"] <= 0.5 * g["gap_before"]

@@ -63,6 +63,7 @@ class Spec:
 
 LOG = (math.log, math.exp)
 K_PRIOR = 0.005
+NOISE_FLOOR = 1e-3    # relative: the views' noise is at least this share of the mean force
 # the spectrum view's simulations: grit noise as a real process has it (the specific
 # energy fluctuating as a unit Ornstein-Uhlenbeck process; its level is a nuisance fitted
 # with the white floor, so GRIT_SIGMA only sets the simulation's), with fixed seeds so that
@@ -73,7 +74,8 @@ GRIT_SEEDS = (11, 12)
 
 
 def spec_list(meta: dict) -> list[Spec]:
-    mass = float(meta.get("wheel", {}).get("mass_kg", 14.0))
+    mass = meta.get("wheel", {}).get("mass_kg")
+    fixed = {"wheel_mass_kg": float(mass)} if mass else {}   # else the library's default
     return [
         Spec("thermal", "mean", ["gain_um_per_kW", "tau_s"], [LOG[0]] * 2, [LOG[1]] * 2),
         Spec("wear", "mean", ["G_ratio"], [LOG[0]], [LOG[1]]),
@@ -84,7 +86,7 @@ def spec_list(meta: dict) -> list[Spec]:
              fixed={"profile": "ends"}, label="compliance (ends)"),
         Spec("mode", "spectrum", ["f_Hz", "zeta", "k_N_per_um"], [LOG[0]] * 3, [LOG[1]] * 3),
         Spec("unbalance", "line", ["eccentricity_um", "phase_deg"],
-             [LOG[0], lambda v: v], [LOG[1], lambda v: v], fixed={"wheel_mass_kg": mass}),
+             [LOG[0], lambda v: v], [LOG[1], lambda v: v], fixed=fixed),
     ]
 
 
@@ -151,12 +153,18 @@ class Problem:
         self.masks = [(v.steady, v.contact) for v in nominal]
         self.nominal = nominal
         mv = V.mean_view(nominal, nblocks=nblocks)
-        self.sigma_mean = mv.sigma
+        # a floor under the measured noise: two discretisations of one model (a simulator
+        # run's own grid against the fits' strip) agree to about NOISE_FLOOR of the force,
+        # so a noise-free input must not make that difference a finding
+        f_mean = float(np.mean([np.mean(np.abs(v.meas["fn"][v.steady])) for v in nominal
+                                if v.steady.any()] or [0.0]))
+        self.force_floor = NOISE_FLOOR * f_mean
+        self.sigma_mean = max(mv.sigma, self.force_floor)
         # the line's noise from the whole steady part (a lock-in beside the wheel frequency;
         # the alternating blocks' own sidelobes would leak the line into its neighbours),
         # for half of it
-        self.sigma_line = [V.line_noise(v, v.residual(), v.wheel_hz) * math.sqrt(2.0)
-                           for v in nominal]
+        self.sigma_line = [max(V.line_noise(v, v.residual(), v.wheel_hz) * math.sqrt(2.0),
+                               self.force_floor) for v in nominal]
 
     # ---- the simulator in the loop --------------------------------------------------
     def simulate(self, effects: dict, k_scale: float, dy_mm: float | None = None,

@@ -613,8 +613,11 @@ def derived_meta(cfg: dict, summary: dict, name: str, rate_hz: float, sensor: st
             "contact_stiffness_N_per_um": kc,
             "contact_model": ("one spring in series with the machine" if kc is not None
                               else "rigid contact"),
-            "wheel_unbalance_um": float(unb) if effects.get("unbalance") else 0.0,
-            "effects": effects,
+            # the nominal model is the run's without its effects: they are what ./grind gap
+            # is to find; the run's own are kept beside it, for the reader, not the model
+            "wheel_unbalance_um": 0.0,
+            "run_effects": effects,
+            "run_wheel_unbalance_um": float(unb) if effects.get("unbalance") else 0.0,
             "grid": {k: cfg["grid"][k] for k in ("dx_mm", "dy_mm") if k in cfg.get("grid", {})}
                     | {"dt_s": summary.get("dt_s")},
             "filter_tau_s": summary.get("filter_tau_s"),

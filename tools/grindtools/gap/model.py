@@ -129,9 +129,21 @@ def config_layer(meta: dict, *, dy_mm: float = 0.01, effects: dict | None = None
                 layer["effects"].setdefault(name, {}).update(kv)
         else:
             layer.setdefault(sec, {}).update(keys)
-    if meta.get("_override", {}).get("machine_file"):
-        layer["machine"]["file"] = meta["_override"]["machine_file"]
+    if _machine_file(meta):
+        layer["machine"]["file"] = _machine_file(meta)
     return layer
+
+
+def _machine_file(meta: dict) -> str | None:
+    """A machine file that stands for the metadata's modes: --machine, or the one a
+    simulator run or co-simulation was made with (its derived meta)."""
+    f = meta.get("_override", {}).get("machine_file")
+    if f:
+        return f
+    nm = meta.get("nominal_model", {})
+    if not nm.get("machine_modes") and nm.get("machine_file"):
+        return str(Path(nm["machine_file"]).resolve())
+    return None
 
 
 #: the sections of a --config file that may change the nominal model (the passes, the
@@ -180,7 +192,7 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
         effects = {**(effects or {}), "grit": dict(grit)}
     from .. import config as cfgmod
     from .. import sim
-    text = None if meta.get("_override", {}).get("machine_file") else machine_toml(meta)
+    text = None if _machine_file(meta) else machine_toml(meta)
     tmp = None
     mfile = ""
     if text is not None:
