@@ -43,7 +43,9 @@ class Fit:
     evaluations: int
     fixed: dict = field(default_factory=dict)     # keys not fitted (profile, wheel mass)
     score: float = math.nan
-    note: str = ""
+    label: str = ""                               # "compliance (ends)": name and fixed keys
+    views: list | None = None                     # its simulation's PassViews (mean, line)
+    extra: dict = field(default_factory=dict)     # the nominal's held-out figures per view
 
     def effect_keys(self) -> dict:
         return {**self.fixed, **self.params}
@@ -364,7 +366,7 @@ class Problem:
                              x[0] / K_PRIOR)
         sol = optimize.least_squares(res, [0.0], diff_step=1e-3, x_scale=[0.01])
         ks = math.exp(sol.x[0])
-        self.k_nominal = ks
+        self.k_nominal = ks       # the spectrum's simulations below run at it
         pv = self.views({}, ks)
         out = {}
         for view in ("mean", "line"):
@@ -374,7 +376,6 @@ class Problem:
             r_ho = self.spectral_residual({}, 1)
             out["spectrum"] = (float(np.sum(r_ho ** 2)), len(r_ho),
                                spectrum_gap(r_ho * self.spec_sd))
-        self.k_nominal = ks
         self.nominal_calibrated = pv
         f = Fit("none", "mean", {}, {}, ks, float(np.sum(sol.fun ** 2)), out["mean"][0],
                 out["mean"][1], 1, out["mean"][2], self.evaluations)

@@ -20,6 +20,7 @@ cent; comparing the wrong frame with a dynamometer would be a false finding.
 
 from __future__ import annotations
 
+import functools
 import math
 import tempfile
 from dataclasses import dataclass, field
@@ -27,10 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-#: effects this workflow fits, by the library's names, with the dataset's key names
-CANDIDATES = ("thermal", "wear", "droop", "compliance", "unbalance", "mode")
-
 
 @dataclass
 class SimPass:
@@ -122,19 +119,23 @@ def config_layer(meta: dict, *, dy_mm: float = 0.01, effects: dict | None = None
         eff["unbalance"] = {"eccentricity_um": unb}
     for name, keys in eff.items():
         layer["effects"][name] = {"enabled": True, **keys}
-    over = meta.get("_override", {}).get("layer", {})
-    for sec, keys in over.items():
-        if sec == "effects":
-            for name, kv in keys.items():
-                layer["effects"].setdefault(name, {}).update(kv)
-        else:
-            layer.setdefault(sec, {}).update(keys)
-    if _machine_file(meta):
-        layer["machine"]["file"] = _machine_file(meta)
+    _merge_layer(layer, meta.get("_override", {}).get("layer", {}))
+    if machine_file_of(meta):
+        layer["machine"]["file"] = machine_file_of(meta)
     return layer
 
 
-def _machine_file(meta: dict) -> str | None:
+def _merge_layer(dst: dict, src: dict) -> None:
+    """dst's sections updated key by key from src ([effects.NAME] one effect at a time)."""
+    for sec, keys in src.items():
+        if sec == "effects":
+            for name, kv in keys.items():
+                dst.setdefault("effects", {}).setdefault(name, {}).update(kv)
+        else:
+            dst.setdefault(sec, {}).update(keys)
+
+
+def machine_file_of(meta: dict) -> str | None:
     """A machine file that stands for the metadata's modes: --machine, or the one a
     simulator run or co-simulation was made with (its derived meta)."""
     f = meta.get("_override", {}).get("machine_file")
@@ -168,11 +169,7 @@ def with_overrides(meta: dict, config_files=(), machine_file: str | None = None)
                     f"{f}: [{sec}]: ./grind gap takes the nominal model's sections only "
                     f"({', '.join('[' + s + ']' for s in OVERRIDE_SECTIONS)}); the passes, "
                     "the workpiece and the grid are the dataset's")
-            if sec == "effects":
-                for name, kv in keys.items():
-                    layer.setdefault("effects", {}).setdefault(name, {}).update(kv)
-            else:
-                layer.setdefault(sec, {}).update(keys)
+        _merge_layer(layer, doc)
     mfile = machine_file or layer.get("machine", {}).get("file")
     if mfile:
         from .. import machine
@@ -182,9 +179,33 @@ def with_overrides(meta: dict, config_files=(), machine_file: str | None = None)
     return out
 
 
+_MACHINE_DIR: tempfile.TemporaryDirectory | None = None
+_MACHINE_FILES: dict[str, str] = {}
+
+
+def _machine_path(text: str) -> str:
+    """A machine file holding text, written once per process and text (the fits simulate
+    hundreds of times on the same machine), removed when the process ends."""
+    global _MACHINE_DIR
+    if text not in _MACHINE_FILES:
+        if _MACHINE_DIR is None:
+            _MACHINE_DIR = tempfile.TemporaryDirectory(prefix="grind-gap-")
+        path = Path(_MACHINE_DIR.name) / f"machine-{len(_MACHINE_FILES)}.toml"
+        path.write_text(text)
+        _MACHINE_FILES[text] = str(path)
+    return _MACHINE_FILES[text]
+
+
+@functools.lru_cache(maxsize=1)
+def _defaults():
+    """The shipped defaults, read once (merge copies what it changes)."""
+    from .. import config as cfgmod
+    return cfgmod.load()
+
+
 def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
              return_stroke_s: float | None = None, keep_hz: float = 200.0,
-             grit: dict | None = None, workdir: str | Path | None = None) -> list[SimPass]:
+             grit: dict | None = None) -> list[SimPass]:
     """The dataset's passes simulated on its nominal model plus `effects`
     ({name: {key: value}}, the library's [effects.NAME] keys) and, if given, grit noise
     (the library's [effects.grit] keys: sigma, tau_s, seed); one SimPass per pass."""
@@ -192,27 +213,13 @@ def simulate(meta: dict, effects: dict | None = None, *, dy_mm: float = 0.01,
         effects = {**(effects or {}), "grit": dict(grit)}
     from .. import config as cfgmod
     from .. import sim
-    text = None if _machine_file(meta) else machine_toml(meta)
-    tmp = None
-    mfile = ""
-    if text is not None:
-        if workdir is None:
-            tmp = tempfile.TemporaryDirectory(prefix="grind-gap-")
-            workdir = tmp.name
-        mpath = Path(workdir) / "machine.toml"
-        if not mpath.exists() or mpath.read_text() != text:
-            mpath.write_text(text)
-        mfile = str(mpath)
-    try:
-        layer = config_layer(meta, dy_mm=dy_mm, effects=effects, machine_file=mfile,
-                             return_stroke_s=return_stroke_s, keep_hz=keep_hz)
-        cfg = cfgmod.merge(cfgmod.load(), layer, "the dataset's nominal model")
-        cfgmod.check_consistency(cfg)
-        res = sim.run(cfg, progress=False)
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
-    return passes_of(res, cfg)
+    text = None if machine_file_of(meta) else machine_toml(meta)
+    mfile = _machine_path(text) if text is not None else ""
+    layer = config_layer(meta, dy_mm=dy_mm, effects=effects, machine_file=mfile,
+                         return_stroke_s=return_stroke_s, keep_hz=keep_hz)
+    cfg = cfgmod.merge(_defaults(), layer, "the dataset's nominal model")
+    cfgmod.check_consistency(cfg)
+    return passes_of(sim.run(cfg, progress=False), cfg)
 
 
 def passes_of(res, cfg) -> list[SimPass]:

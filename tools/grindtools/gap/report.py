@@ -31,7 +31,7 @@ def write_model(out: Path, meta: dict, effects: dict, k_scale: float, dy_mm: flo
     workflow's wheel-wide strip, as `./grind sim --config model.toml` reads it."""
     import tomli_w
     from . import model
-    mt = None if model._machine_file(meta) else model.machine_toml(meta)
+    mt = None if model.machine_file_of(meta) else model.machine_toml(meta)
     mfile = ""
     if mt is not None:
         (out / "machine.toml").write_text(mt)

@@ -15,9 +15,7 @@ analyse(path, out):
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import sys
 import time
 from pathlib import Path

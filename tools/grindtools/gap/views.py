@@ -74,7 +74,7 @@ def steady_mask(y_mm: np.ndarray, t_s: np.ndarray, contact: np.ndarray, length_m
     m = (y_mm >= arc_mm) & (y_mm <= length_mm - arc_mm) & contact
     if m.any():
         t0, t1 = t_s[contact][0], t_s[contact][-1]
-        m &= (t_s >= t0 + settle_s + arc_mm * 0) & (t_s <= t1 - settle_s)
+        m &= (t_s >= t0 + settle_s) & (t_s <= t1 - settle_s)
     return m
 
 
@@ -93,7 +93,7 @@ def noise_density(views: list[PassView], ch: str = "fn") -> float:
         for h in range(1, 8):
             band &= np.abs(f - h * v.wheel_hz) > 1.5
         if band.any():
-            dens.append(np.median(p[band]) / 0.6931 * 1.0)  # median of chi2_2/2 is ln 2
+            dens.append(np.median(p[band]) / math.log(2))  # a periodogram bin's median: ln 2 x mean
     if not dens:
         return float("nan")
     return float(np.median(dens))
