@@ -35,6 +35,10 @@ add_library(grind_canopen STATIC canopen/od.c canopen/nmt.c canopen/sdo.c canope
 target_include_directories(grind_canopen PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/canopen)
 target_compile_options(grind_canopen PRIVATE -Werror)
 target_link_libraries(grind_canopen PUBLIC m)
+# The four drives on one CAN bus (canopen/drives.h): what grind-dynamicsd --cnc runs.
+add_library(grind_drives STATIC canopen/drives.c)
+target_link_libraries(grind_drives PUBLIC grind_canopen grind_can)
+target_compile_options(grind_drives PRIVATE -Werror)
 add_executable(co-eds canopen/co_eds.c)
 target_link_libraries(co-eds PRIVATE grind_canopen)
 target_compile_options(co-eds PRIVATE -Werror)

@@ -26,10 +26,13 @@
 
 #include "co.h"
 
-static double ip_period_s(const co_node* n) {
+double co402_period_s(const co_node* n) {
   double v = co_u(n, CO_IP_VALUE);
   return v * pow(10.0, co_i(n, CO_IP_INDEX));
 }
+
+/* The servo's time: ramps and the following-error time-out run on it (co.h). */
+static uint64_t drive_now(const co_node* n) { return n->drive_clock ? n->drive_us : n->now_us; }
 
 static void update(co_node* n) {
   co402* d = &n->drive;
@@ -81,7 +84,7 @@ static void start_ramp(co_node* n) {
   co402* d = &n->drive;
   d->ramping = 1;
   d->target_reached = 0;
-  d->ramp_t0_us = n->now_us;
+  d->ramp_t0_us = drive_now(n);
   d->ramp_p0 = d->demand_pos;
   d->ramp_v0 = d->demand_vel;
 }
@@ -205,8 +208,9 @@ static void check_following(co_node* n) {
   uint32_t win = co_u(n, CO_FE_WINDOW);
   int64_t fe = (int64_t)d->demand_pos - n->act_pos;
   if (win == 0xFFFFFFFFu || llabs(fe) <= (int64_t)win) { d->fe_since_us = 0; return; }
-  if (!d->fe_since_us) { d->fe_since_us = n->now_us | 1; return; }
-  if (n->now_us - d->fe_since_us > (uint64_t)co_u(n, CO_FE_TIMEOUT) * 1000u) {
+  uint64_t t1 = drive_now(n) + 1;  /* fe_since_us is the time + 1: 0 means within */
+  if (!d->fe_since_us) { d->fe_since_us = t1; return; }
+  if (t1 - d->fe_since_us > (uint64_t)co_u(n, CO_FE_TIMEOUT) * 1000u) {
     d->fe_active = 1;
     uint8_t msef[5] = {0};
     co_emcy_raise(n, CO_EC_FOLLOWING, CO_ERR_PROFILE, msef);
@@ -218,7 +222,7 @@ void co402_sync(co_node* n) {
   co402* d = &n->drive;
   if (d->state == CO402_OP_ENABLED) {
     int mode = co_i(n, CO_MODES_DISPLAY);
-    double T = ip_period_s(n);
+    double T = co402_period_s(n);
     if (mode == CO402_MODE_CSP) {
       int32_t t = co_i(n, CO_TARGET_POS), lo = co_i(n, CO_SWLIM_MIN), hi = co_i(n, CO_SWLIM_MAX);
       d->limit_active = 0;
@@ -242,7 +246,7 @@ void co402_tick(co_node* n) {
   co402* d = &n->drive;
   if (d->ramping) {
     double a = co_u(n, CO_QS_DECEL), v0 = d->ramp_v0;
-    double t = (double)(n->now_us - d->ramp_t0_us) * 1e-6, ts = fabs(v0) / a;
+    double t = (double)(drive_now(n) - d->ramp_t0_us) * 1e-6, ts = fabs(v0) / a;
     double sg = v0 > 0 ? 1.0 : -1.0;
     if (t >= ts) {
       d->demand_pos = (int32_t)lrint(d->ramp_p0 + v0 * ts / 2);

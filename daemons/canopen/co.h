@@ -227,6 +227,15 @@ typedef struct co_node {
   int emcy_sent;
   int retract;                  /* the wheel must retract (communication lost); latched */
   int ideal_plant;              /* actual := demand (tests and the bridge without a servo) */
+  /* Two clocks: now_us is the communication's (heartbeats, SYNC watchdog, SDO and event
+   * timers: the bus's time), drive_us the servo's (stop ramps, following-error time-out:
+   * the simulated time of the axis).  Until co_node_set_drive_time is called the drive
+   * runs on now_us. */
+  int drive_clock;
+  uint64_t drive_us;
+  /* > 0: the interpolation period (0x60C2) must be a whole multiple of it (the
+   * simulator's step); other values are refused with 0x06090030. */
+  double period_quantum_s;
   int32_t act_pos, act_vel;
   co_counters k;
 } co_node;
@@ -238,6 +247,10 @@ int co_node_init(co_node* n, uint8_t id, co_axis axis, co_send_fn send, void* ct
 /* A received frame; 1 used, 0 refused or not for this node (counted). Never crashes. */
 int co_node_rx(co_node* n, const co_frame* f, uint64_t now_us);
 void co_node_tick(co_node* n, uint64_t now_us);
+/* The drive's own (servo) time from now on, in microseconds (see drive_us). */
+void co_node_set_drive_time(co_node* n, uint64_t drive_us);
+/* The interpolation period 0x60C2 in seconds (value * 10^index). */
+double co402_period_s(const co_node* n);
 /* internal: send a frame (counted) */
 void co_node_send(co_node* n, uint32_t id, uint8_t dlc, const uint8_t* data);
 /* internal: the hooks od.c calls before and after a write */

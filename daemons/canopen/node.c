@@ -3,6 +3,7 @@
  * object dictionary calls around a write (what the objects mean to the other modules).
  * Malformed or unknown frames are refused and counted (co_counters), never trusted.
  */
+#include <math.h>
 #include <string.h>
 
 #include "co.h"
@@ -83,6 +84,21 @@ void co_node_tick(co_node* n, uint64_t now_us) {
   co_pdo_tick(n);
 }
 
+void co_node_set_drive_time(co_node* n, uint64_t drive_us) {
+  n->drive_clock = 1;
+  n->drive_us = drive_us;
+}
+
+/* With a period quantum (the simulator's step), 0x60C2 must stay a whole, non-zero
+ * multiple of it: the value or index written, combined with the other's current one. */
+static uint32_t check_period(const co_node* n, int row, uint32_t v) {
+  if (!(n->period_quantum_s > 0)) return 0;
+  double value = row == CO_IP_VALUE ? (double)(uint8_t)v : (double)co_u(n, CO_IP_VALUE);
+  int index = row == CO_IP_INDEX ? (int)(int8_t)(uint8_t)v : (int)co_i(n, CO_IP_INDEX);
+  double T = value * pow(10.0, index), r = T / n->period_quantum_s;
+  return (T > 0 && r >= 1 - 1e-9 && fabs(r - floor(r + 0.5)) <= 1e-6 * r) ? 0 : CO_ABORT_VALUE;
+}
+
 uint32_t co_node_check_write(co_node* n, int row, uint32_t v, int from_sdo) {
   uint16_t index = co_od[row].index;
   if (index >= 0x1400 && index <= 0x1BFF) return co_pdo_check_write(n, row, v);
@@ -101,6 +117,8 @@ uint32_t co_node_check_write(co_node* n, int row, uint32_t v, int from_sdo) {
       return (m == CO402_MODE_CSP || m == CO402_MODE_CSV) ? 0 : CO_ABORT_VALUE;
     }
     case CO_QUICKSTOP_OPT: return (v == 3 || v == 4) ? CO_ABORT_VALUE : 0;
+    case CO_IP_VALUE:
+    case CO_IP_INDEX: return check_period(n, row, v);
     default: return 0;
   }
 }

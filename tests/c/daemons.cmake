@@ -20,9 +20,13 @@ if(TARGET grind_canopen)
   target_link_libraries(test_canopen PRIVATE grind_canopen)
   target_compile_options(test_canopen PRIVATE -Werror)
   foreach(case nmt heartbeat sdo aborts malformed pdo_map pdo_sync states following
-               sync_loss spindle table)
+               sync_loss spindle table drive_clock period_quantum)
     add_test(NAME canopen_${case} COMMAND test_canopen ${case})
   endforeach()
+  # grind-co-drives: the four drives on a bus, an ideal plant (tests/py/test_cnc*.py)
+  add_executable(grind-co-drives ${CMAKE_CURRENT_LIST_DIR}/co_drives_host.c)
+  target_link_libraries(grind-co-drives PRIVATE grind_drives)
+  target_compile_options(grind-co-drives PRIVATE -Werror)
   add_test(NAME canopen_eds_current
            COMMAND ${CMAKE_COMMAND} -DEDS_TOOL=$<TARGET_FILE:co-eds>
                    -DEDS_FILE=${PROJECT_SOURCE_DIR}/daemons/canopen/grind-drive.eds

@@ -17,6 +17,7 @@
  */
 #include <stdio.h>
 #include <stdlib.h>
+#include <math.h>
 #include <string.h>
 
 #include "check.h"
@@ -711,12 +712,73 @@ static void test_table(void) {  /* the one table is sorted and unique (binary se
   CHECK_EQ_INT(co_node_init(&n, 128, CO_AXIS_X, NULL, NULL, 0), -1);
 }
 
+/* The drive clock (co_node_set_drive_time): the following-error time-out and the stop
+ * ramps run on the servo's time, not on the bus's. */
+static void test_drive_clock(void) {
+  boot(CO_AXIS_Y);
+  co_node_set_drive_time(&N, 0);
+  nmt(0x01, ID);
+  cw(0x06); cw(0x07); cw(0x0F);
+  CHECK_EQ_INT(wr(0x607A, 0, 5000, 4), 0);
+  sync();
+  co402_set_actual(&N, 0, 0);                           /* 5000 inc behind: beyond 1000 */
+  tick_to(T + 1000);                                    /* starts the time-out */
+  tick_to(T + 1000000);                                 /* 1 s of bus time, drive time 0 */
+  CHECK(SW_IS(SW_OP_ENABLED));
+  co_node_set_drive_time(&N, 9000);
+  tick_to(T + 1000);
+  CHECK(SW_IS(SW_OP_ENABLED));                          /* 9 ms of drive time: not yet */
+  co_node_set_drive_time(&N, 11000);
+  tick_to(T + 1000);
+  CHECK(SW_IS(SW_FAULT_REACTION) || SW_IS(SW_FAULT));   /* > 10 ms: fault */
+  /* a quick stop ramp on the drive clock: p(t) = p0 + v0 t - a t^2 / 2 */
+  boot(CO_AXIS_Y);
+  N.ideal_plant = 1;
+  co_node_set_drive_time(&N, 0);
+  nmt(0x01, ID);
+  CHECK_EQ_INT(wr(0x60C2, 1, 10, 1), 0);                /* 10 ms period */
+  cw(0x06); cw(0x07); cw(0x0F);
+  CHECK_EQ_INT(wr(0x607A, 0, 10000, 4), 0);
+  sync();                                               /* demand 10000, v = 1e6 inc/s */
+  CHECK_EQ_INT(N.drive.demand_vel, 1000000);
+  CHECK_EQ_INT(wr(0x6085, 0, 100000000, 4), 0);        /* a = 1e8 inc/s^2: 10 ms to stop */
+  co_node_set_drive_time(&N, 100000);
+  cw(0x0B);                                             /* quick stop at drive time 0.1 s */
+  co_node_set_drive_time(&N, 104000);                   /* t = 4 ms */
+  tick_to(T + 500000);                                  /* bus time does not move it */
+  double t = 4e-3, expect = 10000 + 1e6 * t - 1e8 * t * t / 2;
+  CHECK_EQ_INT(N.drive.demand_pos, (int32_t)lrint(expect));
+  co_node_set_drive_time(&N, 120000);                   /* past the stop: 5000 inc on */
+  tick_to(T + 1000);
+  CHECK_EQ_INT(N.drive.demand_pos, 10000 + 5000);
+  CHECK_EQ_INT(N.drive.demand_vel, 0);
+}
+
+/* With a period quantum (the simulator's step, 100 us here) 0x60C2 takes only whole
+ * non-zero multiples of it. */
+static void test_period_quantum(void) {
+  boot(CO_AXIS_X);
+  N.period_quantum_s = 100e-6;
+  CHECK_EQ_INT(wr(0x60C2, 1, 2, 1), 0);                 /* 2 ms */
+  CHECK_EQ_INT(wr(0x60C2, 2, (uint8_t)-4, 1), 0);       /* 200 us */
+  CHECK_EQ_INT(wr(0x60C2, 1, 15, 1), 0);                /* 1.5 ms */
+  CHECK_EQ_INT(wr(0x60C2, 2, (uint8_t)-5, 1), CO_ABORT_VALUE); /* 150 us */
+  CHECK_EQ_INT(wr(0x60C2, 1, 0, 1), CO_ABORT_VALUE);    /* none */
+  CHECK_EQ_INT(wr(0x60C2, 1, 1, 1), 0);                 /* 100 us: the quantum itself */
+  CHECK_EQ_INT(wr(0x60C2, 2, (uint8_t)-5, 1), CO_ABORT_VALUE); /* 10 us */
+  CHECK_EQ_INT(rdv(0x60C2, 2), (uint8_t)-4);           /* the refused writes left it */
+  CHECK(fabs(co402_period_s(&N) - 100e-6) < 1e-12);
+  N.period_quantum_s = 0;                               /* no quantum: anything */
+  CHECK_EQ_INT(wr(0x60C2, 2, (uint8_t)-6, 1), 0);
+}
+
 int main(int argc, char** argv) {
   static const struct { const char* name; void (*fn)(void); } cases[] = {
       {"nmt", test_nmt},           {"heartbeat", test_heartbeat}, {"sdo", test_sdo},
       {"aborts", test_aborts},     {"malformed", test_malformed}, {"pdo_map", test_pdo_map},
       {"pdo_sync", test_pdo_sync}, {"states", test_states},       {"following", test_following},
       {"sync_loss", test_sync_loss}, {"spindle", test_spindle},   {"table", test_table},
+      {"drive_clock", test_drive_clock}, {"period_quantum", test_period_quantum},
   };
   int ran = 0;
   for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
