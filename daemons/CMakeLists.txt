@@ -17,7 +17,7 @@ endif()
 
 add_executable(grind-dynamicsd grind-dynamicsd/main.c grind-dynamicsd/step.c
                grind-dynamicsd/peer.c grind-dynamicsd/snapshots.c grind-dynamicsd/recorder.c
-               grind-dynamicsd/lockstep.c grind-dynamicsd/realtime.c)
+               grind-dynamicsd/lockstep.c grind-dynamicsd/realtime.c grind-dynamicsd/cnc.c)
 add_executable(grind-processd grind-processd/main.c grind-processd/cut.c
                grind-processd/peer.c grind-processd/checkpoints.c grind-processd/surface.c
                grind-processd/realtime.c)
@@ -39,6 +39,7 @@ target_link_libraries(grind_canopen PUBLIC m)
 add_library(grind_drives STATIC canopen/drives.c)
 target_link_libraries(grind_drives PUBLIC grind_canopen grind_can)
 target_compile_options(grind_drives PRIVATE -Werror)
+target_link_libraries(grind-dynamicsd PRIVATE grind_drives)
 add_executable(co-eds canopen/co_eds.c)
 target_link_libraries(co-eds PRIVATE grind_canopen)
 target_compile_options(co-eds PRIVATE -Werror)

@@ -65,6 +65,8 @@ static struct {
   client cl[MAX_MEMBERS];
   int ncl;
   int64_t t0;
+  FILE* log;          /* --log: every frame, candump -l format */
+  uint64_t logged, log_errors;
   uint64_t accepted, refused_full, malformed, garbage, oversize, broken, out_of_state,
       unknown_bus, dropped_slow, status_requests;
 } H;
@@ -114,13 +116,14 @@ static int status_json(char* s, size_t n) {
                    "\"accepted\": %llu, \"refused\": {\"malformed\": %llu, \"garbage\": %llu, "
                    "\"oversize\": %llu, \"broken\": %llu, \"out_of_state\": %llu, "
                    "\"unknown_bus\": %llu, \"too_many_members\": %llu}, \"dropped_slow\": %llu, "
-                   "\"buses\": [",
+                   "\"logged\": %llu, \"log_errors\": %llu, \"buses\": [",
                    H.bitrate, H.window_us / 1000.0, up, members,
                    (unsigned long long)H.accepted, (unsigned long long)H.malformed,
                    (unsigned long long)H.garbage, (unsigned long long)H.oversize,
                    (unsigned long long)H.broken, (unsigned long long)H.out_of_state,
                    (unsigned long long)H.unknown_bus, (unsigned long long)H.refused_full,
-                   (unsigned long long)H.dropped_slow);
+                   (unsigned long long)H.dropped_slow, (unsigned long long)H.logged,
+                   (unsigned long long)H.log_errors);
   for (int i = 0; i < H.nbuses && k >= 0 && (size_t)k < n; i++) {
     bus* b = &H.buses[i];
     window_roll(b, now);
@@ -143,6 +146,7 @@ static int status_json(char* s, size_t n) {
 }
 
 static void report(void) {
+  if (H.log && fflush(H.log) != 0) H.log_errors++;
   char s[8192];
   if (status_json(s, sizeof s) > 0) printf("%s\n", s);
   fflush(stdout);
@@ -202,6 +206,16 @@ static void distribute(int from, const gd_can_frame* f, int64_t now) {
   char line[GD_CT_MAX + 1];
   int n = gd_ct_format_frame(line, sizeof line, f, (int64_t)rt.tv_sec, (int32_t)(rt.tv_nsec / 1000));
   if (n < 0) return;
+  if (H.log) { /* candump -l: (SEC.USEC) BUS ID#HEX, 3 hex digits standard, 8 extended */
+    char hex[17];
+    for (int k = 0; k < f->dlc; k++) snprintf(hex + 2 * k, 3, "%02X", f->data[k]);
+    hex[2 * f->dlc] = 0;
+    if (fprintf(H.log, "(%lld.%06ld) %s %0*X#%s\n", (long long)rt.tv_sec, rt.tv_nsec / 1000,
+                b->name, f->ext ? 8 : 3, (unsigned)f->id, hex) < 0)
+      H.log_errors++;
+    else
+      H.logged++;
+  }
   for (int i = 0; i < H.ncl; i++) {
     client* c = &H.cl[i];
     if (i == from || c->state != ST_RAW || c->bus != src->bus) continue;
@@ -309,14 +323,15 @@ static void accept_one(int lfd, int64_t now) {
 static void usage(FILE* f) {
   fprintf(f,
           "usage: grind-canbus NAME [NAME...] [--port P] [--bitrate B] [--window-ms W]\n"
-          "                    [--outbuf BYTES] [--sndbuf BYTES] [--join-hold-ms H]\n"
+          "                    [--outbuf BYTES] [--sndbuf BYTES] [--join-hold-ms H] [--log FILE]\n"
           "The userspace virtual CAN bus: a socketcand-protocol hub on 127.0.0.1:P (29536;\n"
           "0: any free port) carrying the buses NAME...  Each frame goes in order to every\n"
           "other member of its bus.  Bus load against B bit/s (1000000), peak over windows of\n"
           "W ms (10); a member's output buffer holds BYTES (65536), then its frames are\n"
           "dropped and counted; before it, the kernel's socket buffer (SO_SNDBUF) of --sndbuf\n"
           "BYTES (65536; 0: the kernel's own, which grows to MBs); a new member gets frames\n"
-          "H ms (20) after its rawmode ok.\n"
+          "H ms (20) after its rawmode ok.  --log FILE: every frame of every bus, as the hub\n"
+          "routes it, in candump -l format (python-can's can.LogReader reads it).\n"
           "SIGUSR1: one JSON status line on stdout (also at exit, SIGINT/SIGTERM).  docs/can.md\n");
 }
 
@@ -356,6 +371,14 @@ int main(int argc, char** argv) {
       else if (!strcmp(a, "--outbuf")) bad = num_arg(val, 256, 1 << 24, &v), H.outcap = (size_t)v;
       else if (!strcmp(a, "--sndbuf")) bad = num_arg(val, 0, 1 << 24, &v), H.sndbuf = (int)v;
       else if (!strcmp(a, "--join-hold-ms")) bad = num_arg(val, 0, 1000, &v), H.hold_us = (int)v * 1000;
+      else if (!strcmp(a, "--log")) {
+        if (H.log) fclose(H.log);
+        if (!(H.log = fopen(val, "w"))) {
+          fprintf(stderr, "grind-canbus: --log %s: %s\n", val, strerror(errno));
+          return 2;
+        }
+        setvbuf(H.log, NULL, _IOFBF, 1 << 16);
+      }
       else {
         fprintf(stderr, "grind-canbus: unknown option %s\n", a);
         usage(stderr);
@@ -474,8 +497,15 @@ int main(int argc, char** argv) {
       if (H.cl[i].olen > H.cl[i].ohead && flush_out(&H.cl[i], now) != 0) drop_client(i--);
     if (pfd[0].revents & POLLIN) accept_one(lfd, now);
   }
+  int rc = 0;
+  if (H.log && (fclose(H.log) != 0 || H.log_errors)) {
+    fprintf(stderr, "grind-canbus: the log is incomplete: %llu frames not written (disk full?)\n",
+            (unsigned long long)H.log_errors);
+    rc = 1;
+  }
+  H.log = NULL;
   report();
   for (int i = H.ncl - 1; i >= 0; i--) drop_client(i);
   close(lfd);
-  return 0;
+  return rc;
 }

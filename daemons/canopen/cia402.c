@@ -237,8 +237,9 @@ void co402_sync(co_node* n) {
       d->demand_pos = (int32_t)(uint32_t)((int64_t)d->demand_pos + llrint(d->demand_vel * T));
     }
   }
-  update(n);
-  check_following(n);
+  /* No following-error check here: the actual value is the period's start, the demand
+   * its end (the drive interpolates between them); co402_tick checks once the axis has
+   * moved (after co402_set_actual). */
   update(n);
 }
 

@@ -11,6 +11,7 @@
  *   recorder.c    the per-step record file
  *   lockstep.c    lockstep: one step per answer, re-sent after a timeout
  *   realtime.c    soft real time: a fixed period, the latest answer, the hold policy
+ *   cnc.c         --cnc: the setpoints from a CNC over CAN, the drives CiA 402 nodes
  */
 #ifndef DYND_H
 #define DYND_H
@@ -19,6 +20,7 @@
 
 #include "gd_common.h"
 #include "gd_transport.h"
+#include "drives.h"
 #include "gd_wire.h"
 #include "grind/runconf.h"
 
@@ -28,7 +30,30 @@ typedef struct options {
   const char *conf_path, *url, *record, *status_out, *mode;
   double status_hz, retransmit_ms, peer_timeout_s, wait_peer_s, period_us, await_s;
   int hold_max;
+  const char* cnc;              /* --cnc URL: the setpoints from a CNC over CAN, or NULL */
+  const char* cnc_home;         /* --cnc-home-mm X,Y,Z as given, or NULL */
+  double cnc_home_m[3];         /* the axes' positions at power-up */
+  double cnc_wait_s, cnc_timeout_ms;
 } options;
+
+struct dynd;
+/* The CNC source (cnc.c): the drives on the bus and the current interpolation period. */
+typedef struct cnc {
+  struct dynd* d;
+  co_drives D;
+  int started, was_enabled, lost;
+  int64_t first, nsub;          /* the period: its first step and its steps */
+  double period_s;
+  grind_pose from, to;          /* the drives' demand at the period's start and end */
+  double vel[3];                /* X, Y, Z over the period, m/s */
+  double lift_m;                /* the retract after the master was lost */
+  uint64_t drive_us;
+  int64_t periods, free_periods;
+} cnc;
+int cnc_open(cnc* c, struct dynd* d, char* err, size_t errsz);
+grind_source cnc_as_source(cnc* c);
+void cnc_close(cnc* c);
+int cnc_json(const cnc* c, char* out, size_t cap);
 
 /* The record file: GRIND_REC_NCOLS doubles a row, one row per step from step 0. */
 typedef struct recorder {
@@ -60,7 +85,9 @@ typedef struct dynd {
   grind_loop_model lm;          /* the loop's constant part: structure and effects */
   grind_loop_data ld;           /* its changing part; no process state: that is processd's */
   grind_dyn* dyn;               /* the structure (NULL: rigid), owned */
-  grind_runconf_source source;  /* where the setpoints come from */
+  grind_runconf_source source;  /* where the setpoints come from (the CNC's replaces its src) */
+  cnc* cnc;                     /* --cnc, or NULL */
+  int source_exit;              /* the exit status when the source ends (cnc: 3, master lost) */
   int64_t checkpoint_every;     /* snapshots every N steps too (0: at segment starts only) */
   uint64_t config_hash;
   recorder rec;

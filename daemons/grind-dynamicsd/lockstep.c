@@ -39,7 +39,7 @@ int dyn_lockstep(dynd* d) {
   for (;;) {
     grindmsg_axis_state_t a;
     int rc = dyn_begin(d, &a);
-    if (rc == 0) return 0; /* the source has ended: done */
+    if (rc == 0) return d->source_exit; /* the source has ended: done (or its safe stop) */
     if (rc < 0) return 4;
     a.seq = d->seq++;
     int rolled = 0;

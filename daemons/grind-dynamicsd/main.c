@@ -42,12 +42,23 @@ static void usage(FILE* f) {
           "  -A, --await-resume-s S   real time: after a safe stop for a lost process daemon,\n"
           "                           keep the wheel retracted and wait up to S s for a\n"
           "                           restarted one (--resume); 0 (default): exit 3\n"
+          "  -C, --cnc URL            the setpoints from a CNC over CAN: the drives are CiA 402\n"
+          "                           nodes X 1, Y 2, Z 3, spindle 4 on URL (can:BUS for the\n"
+          "                           userspace bus on its default port, socketcand:HOST:PORT/BUS,\n"
+          "                           socketcan:IFNAME); lockstep only; docs/canopen.md\n"
+          "      --cnc-home-mm X,Y,Z  the axes at power-up (default: the programme's first\n"
+          "                           stroke's X and start Y, Z 1 mm above the top face)\n"
+          "      --cnc-wait-s S       wait up to S s for the CNC's first SYNC (default 60)\n"
+          "      --cnc-timeout-ms MS  no SYNC for MS ms of waiting: the end of the programme\n"
+          "                           when every drive is disabled, else the master is lost\n"
+          "                           (quick stop, retract, safe stop) (default 500)\n"
           "  -h, --help\n");
 }
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", 10, 50, 5, 10, 1000, 0, 5};
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", 10, 50, 5, 10, 1000, 0, 5,
+                 NULL, NULL, {0, 0, 0}, 60, 500};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
       {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
@@ -55,10 +66,12 @@ static int parse_options(int argc, char** argv, options* o) {
       {"peer-timeout-s", required_argument, 0, 'T'}, {"wait-peer-s", required_argument, 0, 'w'},
       {"help", no_argument, 0, 'h'},                {"mode", required_argument, 0, 'm'},
       {"period-us", required_argument, 0, 'p'},     {"hold-periods", required_argument, 0, 'H'},
-      {"await-resume-s", required_argument, 0, 'A'},
+      {"await-resume-s", required_argument, 0, 'A'}, {"cnc", required_argument, 0, 'C'},
+      {"cnc-home-mm", required_argument, 0, 1001}, {"cnc-wait-s", required_argument, 0, 1002},
+      {"cnc-timeout-ms", required_argument, 0, 1003},
       {0, 0, 0, 0}};
   int c;
-  while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:h", opts, NULL)) != -1) {
+  while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:C:h", opts, NULL)) != -1) {
     switch (c) {
       case 'c': o->conf_path = optarg; break;
       case 'u': o->url = optarg; break;
@@ -72,6 +85,10 @@ static int parse_options(int argc, char** argv, options* o) {
       case 'p': o->period_us = atof(optarg); break;
       case 'H': o->hold_max = atoi(optarg); break;
       case 'A': o->await_s = atof(optarg); break;
+      case 'C': o->cnc = optarg; break;
+      case 1001: o->cnc_home = optarg; break;
+      case 1002: o->cnc_wait_s = atof(optarg); break;
+      case 1003: o->cnc_timeout_ms = atof(optarg); break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -81,6 +98,24 @@ static int parse_options(int argc, char** argv, options* o) {
       (strcmp(o->mode, "realtime") != 0 && strcmp(o->mode, "lockstep") != 0) ||
       !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < 0 || !(o->await_s >= 0)) {
     usage(stderr);
+    return 2;
+  }
+  if (o->cnc_home) {
+    double h[3];
+    char tail;
+    if (sscanf(o->cnc_home, "%lf,%lf,%lf%c", &h[0], &h[1], &h[2], &tail) != 3 ||
+        !isfinite(h[0]) || !isfinite(h[1]) || !isfinite(h[2]) || fabs(h[0]) > 1e3 ||
+        fabs(h[1]) > 1e3 || fabs(h[2]) > 1e3) {
+      fprintf(stderr, NAME ": --cnc-home-mm %s: want X,Y,Z in mm, each within +-1000 (the "
+              "drives' software limits)\n", o->cnc_home);
+      return 2;
+    }
+    for (int i = 0; i < 3; i++) o->cnc_home_m[i] = 1e-3 * h[i];
+  }
+  if (o->cnc && (strcmp(o->mode, "lockstep") != 0 || !(o->cnc_wait_s > 0) ||
+                 !(o->cnc_timeout_ms >= 10))) {
+    fprintf(stderr, NAME ": --cnc runs in lockstep (the master's SYNC is the clock), with "
+            "--cnc-wait-s > 0 and --cnc-timeout-ms >= 10\n");
     return 2;
   }
   return 0;
@@ -105,6 +140,22 @@ static int setup(dynd* d, char* err, size_t errsz) {
     snprintf(err, errsz, "%s: the setpoint source (%s) has no setpoint", d->opt.conf_path,
              src->name);
     return GRIND_EINVAL;
+  }
+  if (d->opt.cnc) {
+    if (!d->opt.cnc_home) { /* the first stroke's X and start Y, the wheel 1 mm up */
+      const grind_programme_source* ps = &d->source.programme;
+      if (ps->npasses > 0) {
+        d->opt.cnc_home_m[0] = ps->passes[0].x_m;
+        d->opt.cnc_home_m[1] = grind_pass_y_start(&d->model, &ps->passes[0]);
+      }
+      d->opt.cnc_home_m[2] = 1e-3;
+    }
+    static cnc c;
+    if ((rc = cnc_open(&c, d, err, errsz)) < 0) return rc;
+    d->cnc = &c;
+    d->source.src = cnc_as_source(&c);
+    d->sp.cmd = (grind_pose){d->opt.cnc_home_m[0], d->opt.cnc_home_m[1], d->opt.cnc_home_m[2],
+                             0};
   }
   if (snaps_make(&d->snaps, d, SNAPSHOTS) < 0) {
     snprintf(err, errsz, "out of memory for the snapshots");
@@ -178,15 +229,19 @@ static int finish(dynd* d, int rc, gd_rt* rt) {
   if (d->opt.status_out) {
     grind_dyn_stats ds = {0};
     if (d->dyn) grind_dyn_get_stats(d->dyn, &ds);
-    char extra[1600];
+    char extra[4096];
     int ne = snprintf(extra, sizeof extra,
              "  \"interrupted\": %s,\n  \"steps\": %lld,\n  \"passes\": %lld,\n"
              "  \"source\": \"%s\",\n  \"dyn_failures\": %lld,\n  \"exit_status\": %d,\n"
              "  \"mode\": \"%s\",\n  \"rollbacks\": %lld,\n  \"steps_redone\": %lld,\n"
-             "  \"safe_stops\": %lld",
+             "  \"safe_stops\": %lld,\n",
              interrupted ? "true" : "false", (long long)d->step, (long long)d->segments,
              d->source.src.name, (long long)ds.failures, rc, d->opt.mode,
              (long long)d->rollbacks, (long long)d->steps_redone, (long long)d->safe_stops);
+    if (ne > 0 && ne < (int)sizeof extra) {
+      if (d->cnc) ne += cnc_json(d->cnc, extra + ne, sizeof extra - (size_t)ne);
+      else ne += snprintf(extra + ne, sizeof extra - (size_t)ne, "  \"cnc\": null");
+    }
     if (d->rt && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
                ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
@@ -230,6 +285,7 @@ int main(int argc, char** argv) {
   rc = finish(&d, rc, &rt);
   gd_transport_close(&d.t);
   snaps_free(&d.snaps);
+  if (d.cnc) cnc_close(d.cnc);
   grind_runconf_source_free(&d.source);
   grind_dyn_free(d.dyn);
   gd_rt_free(&rt);
