@@ -97,6 +97,10 @@ static void begin_period(cnc* c, int64_t first) {
     if (c->lift_m > GD_CNC_LIFT_M) c->lift_m = GD_CNC_LIFT_M;
   }
   c->to.z_m += c->lift_m;
+  if (c->log) /* the motion, exactly (%.17g round-trips a double) */
+    fprintf(c->log, "%lld,%lld,%lld,%.17g,%.17g,%.17g,%.17g,%d\n", (long long)c->periods,
+            (long long)first, (long long)c->nsub, c->to.x_m, c->to.y_m, c->to.z_m,
+            c->to.omega_rad_per_s, c->lost);
   c->vel[0] = (c->to.x_m - c->from.x_m) / c->period_s;
   c->vel[1] = (c->to.y_m - c->from.y_m) / c->period_s;
   c->vel[2] = (c->to.z_m - c->from.z_m) / c->period_s;
@@ -228,6 +232,18 @@ int cnc_open(cnc* c, dynd* d, char* err, size_t errsz) {
   demand_pose(&c->D, &c->to);
   c->to.omega_rad_per_s = 0;
   c->from = c->to;
+  if (d->opt.cnc_log) {
+    if (!(c->log = fopen(d->opt.cnc_log, "w"))) {
+      snprintf(err, errsz, "--cnc-log %s: cannot write it", d->opt.cnc_log);
+      co_drives_close(&c->D);
+      return GRIND_EIO;
+    }
+    fprintf(c->log, "# grind-dynamicsd --cnc: the drives' demand at the end of each interpolation "
+                    "period (docs/canopen.md); period -1 is the power-up pose\n"
+                    "period,first_step,steps,x_m,y_m,z_m,omega_rad_per_s,master_lost\n"
+                    "-1,0,0,%.17g,%.17g,%.17g,%.17g,0\n", c->to.x_m, c->to.y_m, c->to.z_m,
+            c->to.omega_rad_per_s);
+  }
   return 0;
 }
 
@@ -235,7 +251,12 @@ grind_source cnc_as_source(cnc* c) {
   return (grind_source){"cnc", c, cnc_next, 0, NULL, NULL};
 }
 
-void cnc_close(cnc* c) { co_drives_close(&c->D); }
+int cnc_close(cnc* c) {
+  co_drives_close(&c->D);
+  int bad = c->log && (ferror(c->log) | (fclose(c->log) != 0));
+  c->log = NULL;
+  return bad ? GRIND_EIO : 0;
+}
 
 int cnc_json(const cnc* c, char* out, size_t cap) {
   const co_drives* D = &c->D;

@@ -32,6 +32,7 @@ typedef struct options {
   int hold_max;
   const char* cnc;              /* --cnc URL: the setpoints from a CNC over CAN, or NULL */
   const char* cnc_home;         /* --cnc-home-mm X,Y,Z as given, or NULL */
+  const char* cnc_log;          /* --cnc-log FILE: the demand of every period, or NULL */
   double cnc_home_m[3];         /* the axes' positions at power-up */
   double cnc_wait_s, cnc_timeout_ms;
 } options;
@@ -49,10 +50,11 @@ typedef struct cnc {
   double lift_m;                /* the retract after the master was lost */
   uint64_t drive_us;
   int64_t periods, free_periods;
+  FILE* log;                    /* --cnc-log: one line a period */
 } cnc;
 int cnc_open(cnc* c, struct dynd* d, char* err, size_t errsz);
 grind_source cnc_as_source(cnc* c);
-void cnc_close(cnc* c);
+int cnc_close(cnc* c);      /* GRIND_EIO when the --cnc-log is incomplete */
 int cnc_json(const cnc* c, char* out, size_t cap);
 
 /* The record file: GRIND_REC_NCOLS doubles a row, one row per step from step 0. */

@@ -52,13 +52,15 @@ static void usage(FILE* f) {
           "      --cnc-timeout-ms MS  no SYNC for MS ms of waiting: the end of the programme\n"
           "                           when every drive is disabled, else the master is lost\n"
           "                           (quick stop, retract, safe stop) (default 500)\n"
+          "      --cnc-log FILE       the drives' demand at the end of every period (CSV):\n"
+          "                           the motion, for an offline run of it (./grind sim --motion)\n"
           "  -h, --help\n");
 }
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
   *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", 10, 50, 5, 10, 1000, 0, 5,
-                 NULL, NULL, {0, 0, 0}, 60, 500};
+                 NULL, NULL, NULL, {0, 0, 0}, 60, 500};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
       {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
@@ -68,7 +70,7 @@ static int parse_options(int argc, char** argv, options* o) {
       {"period-us", required_argument, 0, 'p'},     {"hold-periods", required_argument, 0, 'H'},
       {"await-resume-s", required_argument, 0, 'A'}, {"cnc", required_argument, 0, 'C'},
       {"cnc-home-mm", required_argument, 0, 1001}, {"cnc-wait-s", required_argument, 0, 1002},
-      {"cnc-timeout-ms", required_argument, 0, 1003},
+      {"cnc-timeout-ms", required_argument, 0, 1003}, {"cnc-log", required_argument, 0, 1004},
       {0, 0, 0, 0}};
   int c;
   while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:C:h", opts, NULL)) != -1) {
@@ -89,6 +91,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 1001: o->cnc_home = optarg; break;
       case 1002: o->cnc_wait_s = atof(optarg); break;
       case 1003: o->cnc_timeout_ms = atof(optarg); break;
+      case 1004: o->cnc_log = optarg; break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -285,7 +288,11 @@ int main(int argc, char** argv) {
   rc = finish(&d, rc, &rt);
   gd_transport_close(&d.t);
   snaps_free(&d.snaps);
-  if (d.cnc) cnc_close(d.cnc);
+  if (d.cnc && cnc_close(d.cnc) < 0) {
+    fprintf(stderr, NAME ": the --cnc-log %s is incomplete: a write failed (disk full?)\n",
+            d.opt.cnc_log);
+    if (rc == 0) rc = 1;
+  }
   grind_runconf_source_free(&d.source);
   grind_dyn_free(d.dyn);
   gd_rt_free(&rt);
