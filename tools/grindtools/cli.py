@@ -62,6 +62,10 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_config_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    p.add_argument("--motion", metavar="FILE",
+                   help="run the motion a CNC commanded (the cnc_periods.csv of ./grind cosim "
+                        "--cnc, grind-dynamicsd --cnc-log) instead of the programme: the same "
+                        "records and surface, offline (docs/canopen.md)")
     c = p.add_argument_group(
         "synthetic identification campaign",
         "--table1-campaign runs the paper's whole Table 1 plan (48 single passes) instead, one "
@@ -148,6 +152,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise cfgmod.ConfigError(f"--out {out}: exists and is not a folder")
+    if args.motion:
+        from . import motion
+        return motion.cmd_sim_motion(args, cfg)
     t0 = time.perf_counter()
     res = sim.run(cfg, progress=False if args.quiet else None)
     wall = time.perf_counter() - t0

@@ -400,6 +400,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="no surface checkpoints (they cost a z-buffer of disk per stroke; "
                         "without them summary.json has no per-stroke actual infeed)")
     p.add_argument("--quiet", action="store_true", help="no summary line")
+    c = p.add_argument_group("a CNC over CAN (docs/cnc.md, docs/canopen.md)")
+    c.add_argument("--cnc", metavar="PROGRAM.nc",
+                   help="the CNC emulator runs this part programme and drives the machine's "
+                        "CiA 402 drives over the userspace CAN bus (the programme of the "
+                        "configuration is not used; grid.dt_s must divide the period)")
+    c.add_argument("--cnc-clock", choices=("drives", "wall"), default="drives",
+                   help="drives (default): the next SYNC once the drives answered the last, "
+                        "deterministic; wall: SYNC every period by the clock, as a real CNC")
+    c.add_argument("--cnc-period-ms", type=float, default=2.0, metavar="MS",
+                   help="the interpolation period, SYNC's (default 2)")
     p.set_defaults(func=cmd_cosim)
 
 
@@ -410,6 +420,9 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise cfgmod.ConfigError(f"--out {out}: exists and is not a folder")
+    if args.cnc:
+        from . import cosim_cnc
+        return cosim_cnc.cmd(args, cfg)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.cosim-", dir=out.parent))
     try:

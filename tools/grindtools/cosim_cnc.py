@@ -186,3 +186,77 @@ def _main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(_main(sys.argv[1:]))
+
+
+def cmd(args, cfg) -> int:
+    """./grind cosim --cnc PROGRAM.nc --out DIR: the chain with the CNC emulator; DIR gets
+    what ./grind sim --motion writes, the CAN log (can.log, candump format), the
+    commanded trajectory and the emulator's summary, the drives' motion (cnc_periods.csv),
+    the daemons' status and the comparison with the offline run of the motion."""
+    import shutil
+    import tempfile
+    from . import outputs, plan
+    from .config import ConfigError
+    prog = Path(args.cnc)
+    if not prog.is_file():
+        raise ConfigError(f"--cnc {prog}: no such file (a G-code part programme; docs/cnc.md)")
+    period_s = args.cnc_period_ms * 1e-3
+    text, info, heights0 = plan.make(cfg)
+    dt = info["si"]["dt_s"]
+    ratio = period_s / dt
+    if not (ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6 * ratio):
+        raise ConfigError(f"--cnc-period-ms {args.cnc_period_ms:g}: the interpolation period must "
+                          f"be a whole multiple of the time step grid.dt_s = {dt:g} s (the drives "
+                          f"refuse it, SDO abort 0x06090030); set grid.dt_s, e.g. 1e-4")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{out.name}.cnc-", dir=out.parent))
+    master = emulator_argv(prog.resolve(), work / "cnc", args.cnc_clock, args.cnc_period_ms)
+    try:
+        facts = run(text, work, master, timeout_s=args.timeout_s,
+                    grid=(info["nx"], info["ny"]))
+    except cosim.CosimError as e:
+        print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
+        return 1
+    rc = facts["report"]["exit_status"]
+    failed = {n: c for n, c in rc.items() if c not in (0, None) and n != "lcm-logger"}
+    if facts["records"] is None or facts["motion"] is None or facts["heights"] is None:
+        print(f"grind cosim: error: the chain left no records (exit status {rc}); files kept in "
+              f"{work}", file=sys.stderr)
+        return 1
+    cmp = compare_offline(text, facts, heights0)
+    summ = motion.summary(facts["records"], facts["status"]["grind-processd"]["removed_volume_m3"], dt)
+    emu = work / "cnc" / "cnc.json"
+    summ["cnc"] = {"programme": str(prog), "clock": args.cnc_clock,
+                   "period_ms": args.cnc_period_ms, "bus": BUS_URL,
+                   "drives": facts["status"]["grind-dynamicsd"].get("cnc"),
+                   "emulator": json.loads(emu.read_text()) if emu.exists() else None,
+                   "canbus": facts["report"].get("canbus"),
+                   "offline": cmp, "exit_status": rc}
+    summ["wall_time_s"] = facts["wall_s"]
+
+    def write(tmp: Path) -> None:
+        motion.write_outputs(tmp, cfg, info["si"], info["tau"], facts["records"],
+                             facts["heights"], summ, ", CNC over CAN", not args.no_pictures)
+        outputs.write_json(tmp / "status.json", {"daemons": facts["status"], "run": facts["report"]})
+        for f in ("can.log", "cnc_periods.csv", "run.conf", "cosim.lcmlog", "master.txt"):
+            if (work / f).exists():
+                shutil.copy2(work / f, tmp / f)
+        for f in ("trajectory.csv", "cnc.json"):
+            if (work / "cnc" / f).exists():
+                shutil.copy2(work / "cnc" / f, tmp / f)
+    outputs.staged(out, write)
+    shutil.rmtree(work, ignore_errors=True)
+    same = cmp.get("record_doubles_differing") == 0 and cmp.get("surface_cells_differing") == 0
+    if not args.quiet:
+        d = summ["cnc"]["drives"] or {}
+        print(f"cosim --cnc: {summ['steps']} steps, {d.get('syncs', 0)} SYNCs of "
+              f"{args.cnc_period_ms:g} ms in {facts['wall_s']:.1f} s; removed "
+              f"{summ['removed_volume_mm3']:.3f} mm^3; offline run of the motion: "
+              f"{'the same, bit for bit' if same else 'DIFFERS: ' + json.dumps(cmp)} -> {out}/")
+    if failed:
+        msg = (facts["status"].get("grind-dynamicsd") or {}).get("message", "")
+        print(f"grind cosim: error: exit status {failed}: {msg} (see {out}/master.txt, "
+              f"{out}/status.json)", file=sys.stderr)
+        return 1
+    return 0 if same else 1

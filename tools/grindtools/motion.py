@@ -16,12 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import ConfigError
+
 MIN_OMEGA = 1e-3          # cnc.c's MIN_OMEGA: what a stopped spindle is sent as
 FIELDS = ("period", "first_step", "steps", "x_m", "y_m", "z_m", "omega_rad_per_s",
           "master_lost")
 
 
-class MotionError(ValueError):
+class MotionError(ConfigError):
     """A motion file that cannot be read; the message names the file, the line and why."""
 
 
@@ -95,3 +97,68 @@ def run_offline(conf_text: str, p: np.ndarray, name: str = "the CNC's motion",
         k1 = min(len(p), k + chunk)
         rec[k:k1] = loop.run_source(src, k, k1)
     return rec, proc.heights(), proc.removed_volume_m3()
+
+
+def summary(records: np.ndarray, removed_m3: float, dt_s: float) -> dict:
+    """The run's figures: steps, time, removed volume, and the forces while in contact
+    (engaged cells > 0; a CNC's programme has no strokes known in advance, so no
+    per-stroke steady windows)."""
+    from . import native
+    col = native.REC_COLS.index
+    eng = records[:, col("engaged_cells")] > 0
+    s = {"steps": int(len(records)), "simulated_time_s": float(len(records) * dt_s),
+         "removed_volume_mm3": removed_m3 * 1e9, "steps_in_contact": int(eng.sum())}
+    for name, key in (("fn_raw_N", "fn"), ("ft_raw_N", "ft"), ("fz_N", "fz")):
+        v = records[eng, col(name)]
+        s[f"{key}_contact_mean_N"] = float(v.mean()) if len(v) else None
+        s[f"{key}_max_N"] = float(records[:, col(name)].max(initial=0.0))
+    return s
+
+
+def write_outputs(tmp: Path, cfg, si: dict, tau: float, records: np.ndarray,
+                  heights: np.ndarray, summ: dict, label: str, pictures: bool = True) -> None:
+    """forces.csv (sim's columns; the whole motion is "pass" 0), summary.json, surface.gsf
+    and the pictures (surface, shaded relief, forces) of a motion's run."""
+    from . import outputs, plots, sim
+    rec = sim.Recorder(cfg, si, tau)
+    n = len(records)
+    full = np.column_stack([records, np.zeros(n), *rec._views(records), np.zeros(n)])
+    full = full[::cfg["output"]["record_every"]]
+    dx, dy = si["dx_m"], si["dy_m"]
+    outputs.write_forces_csv(tmp / "forces.csv", full)
+    outputs.write_json(tmp / "summary.json", summ)
+    outputs.write_gsf(tmp / "surface.gsf", heights, dx, dy, f"libgrind surface{label}")
+    if not pictures:
+        return
+    plots.surface_png(tmp / "surface.png", heights, dx, dy,
+                      "ground surface (height relative to the original top face)" + label)
+    plots.surface_render_png(tmp / "surface_render.png", heights, dx, dy,
+                             "ground surface, shaded relief" + label)
+    plots.forces_png(tmp / "forces.png", full,
+                     "process-frame forces (normal Fn, tangential Ft)" + label,
+                     cfg["view"]["lowpass_hz"])
+
+
+def cmd_sim_motion(args, cfg) -> int:
+    """./grind sim --motion FILE: the configuration's machine and workpiece, the motion of
+    a --cnc-log file instead of the programme."""
+    import time
+    from . import outputs, plan
+    rows = read(Path(args.motion))
+    p = poses(rows)
+    text, info, heights0 = plan.make(cfg)
+    t0 = time.perf_counter()
+    try:
+        rec, h, vol = run_offline(text, p, f"--motion {args.motion}", heights=heights0)
+    except Exception as e:   # the library's refusal (a pose out of range ...): name the file
+        raise MotionError(f"--motion {args.motion}: {e}") from None
+    summ = summary(rec, vol, info["si"]["dt_s"])
+    summ["wall_time_s"] = time.perf_counter() - t0
+    summ["motion"] = {"file": str(args.motion), "periods": int(len(rows) - 1)}
+    outputs.staged(Path(args.out), lambda tmp: write_outputs(
+        tmp, cfg, info["si"], info["tau"], rec, h, summ, ", a CNC's motion"))
+    if not args.quiet:
+        print(f"sim --motion: {summ['steps']} steps ({summ['simulated_time_s']:.3f} s) in "
+              f"{summ['wall_time_s']:.2f} s; removed {summ['removed_volume_mm3']:.3f} mm^3 "
+              f"-> {args.out}/")
+    return 0
