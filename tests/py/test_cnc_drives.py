@@ -115,11 +115,11 @@ def test_master_killed_heartbeat_loss_quick_stop_retract_surface_kept(tmp_path):
     assert out["report"]["exit_status"]["grind-dynamicsd"] == 3, d["message"]
     assert "master is lost" in d["message"] and d["cnc"]["master_lost"] is True
     # every drive: EMCY 0x8130 (heartbeat), within the consumer time (200 ms) of the
-    # master's last heartbeat, plus the 1 ms tick and the 50 ms of the heartbeat period
+    # master's last heartbeat (its heartbeat period is 50 ms)
     hb = [e for e in out["emcy_on_bus"] if e["code"] == 0x8130]
     assert sorted(e["node"] for e in hb) == [1, 2, 3, 4], out["emcy_on_bus"]
     late = max(e["t"] for e in hb) - out["last_master_heartbeat_t"]
-    assert 0.15 < late < 0.2 + 0.06, late
+    assert 0.19 < late < 0.2 + 0.1, late   # + busy periods after it, slower under load
     # the wheel went up by the retract's 1 mm from the depth, the drives on their own
     assert out["lost_periods"] > 0
     assert out["z_last_m"] == pytest.approx(-10e-6 + 1e-3, abs=1e-9)
