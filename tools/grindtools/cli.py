@@ -149,9 +149,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         return 0
 
     cfg = cfgmod.load(args.config, overrides_from(args))
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise cfgmod.ConfigError(f"--out {out}: exists and is not a folder")
+    out = outputs.check_out(args.out)   # before anything runs
     if args.motion:
         from . import motion
         return motion.cmd_sim_motion(args, cfg)

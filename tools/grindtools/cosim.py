@@ -417,9 +417,7 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     from . import outputs
     from .cli import overrides_from, write_run_files
     cfg = cfgmod.load(args.config, overrides_from(args))
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise cfgmod.ConfigError(f"--out {out}: exists and is not a folder")
+    out = outputs.check_out(args.out)   # before anything runs
     if args.cnc:
         from . import cosim_cnc
         return cosim_cnc.cmd(args, cfg)

@@ -713,7 +713,8 @@ def _write(out: Path, res: dict, usable: list[Usable], f: Fit, comparison, args)
         idplots.forces_png(tmp / "identify.png", res)
         if not args.no_windows_plot:
             idplots.windows_png(tmp / "windows.png", usable)
-    outputs.staged(out, write)
+    outputs.staged(out, write, owns=("identified.toml", "identify.json", "identify.png",
+                                     "windows.png"))
 
 
 # ---- command line --------------------------------------------------------------------------

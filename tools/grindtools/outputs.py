@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from . import native
+from .config import ConfigError
 
 CSV_COLUMNS = [
     # (name in forces.csv, column of sim.COLUMNS, scale from SI, printf format)
@@ -43,16 +44,86 @@ CSV_COLUMNS = [
 ]
 
 
-def staged(dest: Path, write: Callable[[Path], None]) -> None:
-    """Runs write(tmpdir), then moves every file it made into dest (created if needed)."""
-    dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.partial-", dir=dest.parent))
+MARKER = ".libgrind-result"   # in every result folder: what a later run may replace
+
+
+class OutputError(ConfigError):
+    """--out cannot take the results; the message names the folder and the cause."""
+
+
+def _is_result(d: Path) -> bool:
+    return (d / MARKER).exists() or (d / "summary.json").exists()
+
+
+def check_out(dest: str | Path, adding: bool = False) -> Path:
+    """The result folder, checked before anything runs: named, not the root, the home,
+    the current or the project's folder, not a folder that holds anything but an earlier
+    result (it will be replaced whole; adding: files are added to it, so anything may be
+    there), and writable.  Raises OutputError naming the folder and what is allowed."""
+    if str(dest).strip() == "":
+        raise OutputError("--out '': empty; name a folder for the results (it is created, or "
+                          "an earlier result there is replaced whole)")
+    d = Path(dest)
+    r = d.resolve()
+    unsafe = {Path("/").resolve(), Path.home().resolve(), Path.cwd().resolve(),
+              Path(__file__).resolve().parents[2]}
+    if r in unsafe:
+        raise OutputError(f"--out {dest}: {r} is the root, the home, the current or the "
+                          "project's folder; a run replaces its --out whole, so name a folder "
+                          "of its own")
+    if d.exists() and not d.is_dir():
+        raise OutputError(f"--out {dest}: exists and is not a folder")
+    if not adding and d.is_dir() and any(d.iterdir()) and not _is_result(d):
+        raise OutputError(f"--out {dest}: holds files that are not a libgrind result (no "
+                          f"{MARKER} or summary.json); a run replaces its --out whole, so "
+                          "name a new or an earlier result's folder")
+    parent = r.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"--out {dest}: cannot write in {parent} (permission denied or a "
+                          "read-only file system)")
+    return d
+
+
+def staged(dest: Path, write: Callable[[Path], None], owns: tuple[str, ...] | None = None) -> None:
+    """Runs write(tmpdir) in a staging folder beside dest; when it is complete, dest (an
+    earlier result, if any) is replaced by it whole, so that no file of an earlier run
+    survives beside the new one and a failed run leaves the earlier result untouched.
+    owns: the tool adds files to a folder that holds other things (identify beside the run
+    it read, a dataset's labels): only those names are replaced, and those of them this run
+    did not make are removed.  A write that fails (a full disk, a read-only folder) raises
+    OutputError naming the path and the cause."""
+    dest = check_out(dest, adding=owns is not None)
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.partial-", dir=dest.parent))
+    except OSError as e:
+        raise OutputError(f"--out {dest}: cannot create it: {e.strerror} ({e.filename or dest.parent})") from None
     try:
         write(tmp)
-        dest.mkdir(parents=True, exist_ok=True)
-        for f in sorted(tmp.iterdir()):
-            os.replace(f, dest / f.name)
+        if owns is not None:
+            dest.mkdir(parents=True, exist_ok=True)
+            made = {f.name for f in tmp.iterdir()}
+            for name in owns:
+                if name not in made and (dest / name).is_file():
+                    (dest / name).unlink()
+            for f in sorted(tmp.iterdir()):
+                os.replace(f, dest / f.name)
+            return
+        (tmp / MARKER).write_text("a libgrind result: a later run with this --out replaces "
+                                  "this folder whole\n")
+        if dest.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
+            os.replace(dest, old / "result")
+            os.replace(tmp, dest)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, dest)
+    except OSError as e:
+        where = e.filename or dest
+        raise OutputError(f"cannot write the results to {dest}: {e.strerror} ({where}); an "
+                          "earlier result there is untouched") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -335,7 +335,7 @@ def make(out: Path, effect: str, params: dict[str, Any], *, infeed_mm: float,
         except dataset.DatasetError as e:
             raise MakeError(f"the dataset made does not read back: {e}") from None
 
-    outputs.staged(out, write)
+    outputs.staged(out, write, owns=("measured.csv", "meta.json"))
     write_label(Path(labels) if labels else out / "labels.json", entry)
     return entry
 
