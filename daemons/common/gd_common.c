@@ -143,6 +143,16 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
           (long long)k->deadline_misses, (long long)k->late, (long long)k->lost,
           (long long)k->process_warnings);
   json_string(f, message);
+  if (k->can)
+    fprintf(f, ",\n  \"can\": {\"rx_frames\": %lld, \"ignored\": %lld, \"bad_frame\": %lld, "
+               "\"bad_sequence\": %lld, \"sets_dropped\": %lld, \"bad_payload\": %lld, "
+               "\"rx_messages\": %lld, \"tx_frames\": %lld, \"tx_refused\": %lld, "
+               "\"tx_errors\": %lld, \"broken\": %s}",
+            (long long)k->can_rx_frames, (long long)k->can_ignored, (long long)k->can_bad_frame,
+            (long long)k->can_bad_sequence, (long long)k->can_sets_dropped,
+            (long long)k->can_bad_payload, (long long)k->can_rx_messages,
+            (long long)k->can_tx_frames, (long long)k->can_tx_refused,
+            (long long)k->can_tx_errors, k->can_broken ? "true" : "false");
   fprintf(f, "%s%s\n}\n", extra && *extra ? ",\n" : "", extra ? extra : "");
   int bad = ferror(f);
   if (fclose(f) != 0 || bad) return GRIND_EIO;

@@ -44,6 +44,14 @@ void gd_watchdog_tick(void);
 typedef struct gd_counters {
   int64_t rx_ok, rx_bad_decode, rx_bad_value, rx_bad_step, rx_duplicate;
   int64_t tx_retransmit, deadline_misses, late, lost, process_warnings;
+  /* The CAN transport's frames (docs/cantransport.md; reported when can is set): received,
+   * ignored (not the transport's), refused (bad frame, out of sequence, set dropped, bad
+   * payload: their sum is in rx_bad_decode), messages completed; sent, messages refused
+   * (a value outside its field's range), send errors; the bus gone. */
+  int can;
+  int64_t can_rx_frames, can_ignored, can_bad_frame, can_bad_sequence, can_sets_dropped;
+  int64_t can_bad_payload, can_rx_messages, can_tx_frames, can_tx_refused, can_tx_errors;
+  int can_broken;
 } gd_counters;
 
 /* Writes the status as JSON to path (atomically: path.tmp then rename); extra is a JSON

@@ -1,9 +1,16 @@
 /*
- * gd_transport.h -- how the daemons' messages travel: LCM today (gd_transport_lcm.c), a
- * CAN bus next.  A daemon opens a transport with its handlers, sends with gd_send_*, and
- * waits or drains; the transport decodes, and refuses (and counts in rx_bad_decode) every
- * datagram that is not exactly one well-formed message of its channel's type, so that a
- * handler only ever sees a decoded message (whose values it still checks: gd_wire.h).
+ * gd_transport.h -- how the daemons' messages travel: over LCM (gd_transport_lcm.c), or
+ * with the per-step exchange on a CAN bus (gd_transport_can.c, --transport can:URL).  A
+ * daemon opens a transport with its handlers, sends with gd_send_*, and waits or drains;
+ * the transport decodes, and refuses (and counts in rx_bad_decode) every datagram or
+ * frame that is not part of exactly one well-formed message of its channel's type, so
+ * that a handler only ever sees a decoded message (whose values it still checks:
+ * gd_wire.h), whichever way it came.
+ *
+ * Over CAN the axis states, the forces and the run controls (STOP, RESUME: they must stay
+ * in order with the axis states) travel as the frames of gd_canmsg.h; the status
+ * heartbeat and the surface snapshots stay on LCM, the supervisory channel
+ * (docs/cantransport.md).
  */
 #ifndef GD_TRANSPORT_H
 #define GD_TRANSPORT_H
@@ -16,6 +23,12 @@
 #include "grindmsg_surface_snapshot_t.h"
 
 #define GD_DEFAULT_URL "udpm://239.255.76.67:7667?ttl=0"
+/* --transport: "lcm" (the default), "can:URL" with a gd_can URL, or "can:BUS", short for
+ * can:socketcand:127.0.0.1:29536/BUS (grind-canbus's default port). */
+#define GD_TRANSPORT_HELP "lcm (default), or can:BUS (grind-canbus on 127.0.0.1:29536) or can:URL (a gd_can URL)"
+#define GD_CANBUS_DEFAULT "socketcand:127.0.0.1:29536/"
+
+struct gd_cantransport;
 
 /* What a daemon wants to hear; a NULL handler: the channel is not subscribed. */
 typedef struct gd_handlers {
@@ -28,18 +41,20 @@ typedef struct gd_handlers {
 
 typedef struct gd_transport {
   void* lcm;                    /* lcm_t* */
+  struct gd_cantransport* can;  /* the per-step messages on CAN (NULL: all on LCM) */
   int sigfd;                    /* the self-pipe of gd_signals_install */
   int interrupted;              /* a SIGINT or SIGTERM arrived */
   gd_counters* k;               /* rx_bad_decode is counted here */
   gd_handlers h;
 } gd_transport;
 
-/* 0, or GRIND_EIO with a message naming the URL. */
-int gd_transport_open(gd_transport* t, const char* url, int sigfd, gd_counters* k,
-                      const gd_handlers* h, char* err, size_t errsz);
+/* LCM at url, and the CAN bus of spec (a --transport value; NULL or "lcm": none); 0, or
+ * GRIND_EIO (GRIND_EINVAL: a bad spec) with a message naming the URL. */
+int gd_transport_open(gd_transport* t, const char* url, const char* spec, int sigfd,
+                      gd_counters* k, const gd_handlers* h, char* err, size_t errsz);
 /* A daemon's start: SIGINT/SIGTERM through the self-pipe (gd_signals_install), the
  * transport opened with handlers called with user; 0 or GRIND_EIO with a message. */
-int gd_transport_start(gd_transport* t, const char* url, gd_counters* k,
+int gd_transport_start(gd_transport* t, const char* url, const char* spec, gd_counters* k,
                        const gd_handlers* h, void* user, char* err, size_t errsz);
 void gd_transport_close(gd_transport* t);
 /* Waits up to timeout_s for a message or a signal and handles one message: 1 handled, 0
@@ -56,5 +71,18 @@ void gd_send_surface(gd_transport* t, grindmsg_surface_snapshot_t* m);
 /* A daemon_status_t from the counters (the heartbeat). */
 void gd_send_status(gd_transport* t, const char* name, int state, int64_t step,
                     const char* message);
+
+/* ---- the CAN back end (gd_transport_can.c), for gd_transport_lcm.c ---------------- */
+
+/* Connects to the bus of a can:... spec; 0 or a GRIND_E* code with a message. */
+int gd_cantransport_open(gd_transport* t, const char* spec, char* err, size_t errsz);
+void gd_cantransport_close(gd_transport* t);
+/* The descriptor to select on, -1 once the bus is gone. */
+int gd_cantransport_fd(const gd_transport* t);
+/* Reads every frame already waiting, without blocking, and hands each message completed
+ * to its handler; how many. */
+int gd_cantransport_handle(gd_transport* t);
+/* Encodes and sends (a value out of its field's range: not sent, counted, said once). */
+void gd_cantransport_send(gd_transport* t, int kind, const void* msg);
 
 #endif /* GD_TRANSPORT_H */

@@ -1,5 +1,8 @@
 /*
- * gd_transport_lcm.c -- the daemons' transport over LCM (see gd_transport.h).
+ * gd_transport_lcm.c -- the daemons' transport over LCM (see gd_transport.h), and the
+ * dispatch to the CAN back end (gd_transport_can.c) for the per-step messages when the
+ * daemon runs with --transport can:URL: then the axis states, forces and run controls
+ * are neither subscribed to nor published on LCM.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
@@ -10,6 +13,7 @@
 
 #include <lcm/lcm.h>
 
+#include "gd_canmsg.h"
 #include "gd_transport.h"
 
 #define CH_AXIS "GRIND_AXIS_STATE"
@@ -35,33 +39,39 @@ GD_HANDLER(process_force_t, force)
 GD_HANDLER(daemon_status_t, status)
 GD_HANDLER(run_control_t, control)
 
-int gd_transport_open(gd_transport* t, const char* url, int sigfd, gd_counters* k,
-                      const gd_handlers* h, char* err, size_t errsz) {
+int gd_transport_open(gd_transport* t, const char* url, const char* spec, int sigfd,
+                      gd_counters* k, const gd_handlers* h, char* err, size_t errsz) {
   memset(t, 0, sizeof *t);
   t->sigfd = sigfd;
   t->k = k;
   t->h = *h;
+  int can = spec && strcmp(spec, "lcm") != 0;
+  if (can) {
+    int rc = gd_cantransport_open(t, spec, err, errsz);
+    if (rc < 0) return rc;
+  }
   lcm_t* lcm = lcm_create(url);
   if (!lcm) {
     snprintf(err, errsz, "cannot open LCM at %s", url);
+    gd_cantransport_close(t);
     return GRIND_EIO;
   }
   t->lcm = lcm;
-  if (h->axis) lcm_subscribe(lcm, CH_AXIS, on_axis, t);
-  if (h->force) lcm_subscribe(lcm, CH_FORCE, on_force, t);
+  if (h->axis && !can) lcm_subscribe(lcm, CH_AXIS, on_axis, t);
+  if (h->force && !can) lcm_subscribe(lcm, CH_FORCE, on_force, t);
   if (h->status) lcm_subscribe(lcm, CH_STATUS, on_status, t);
-  if (h->control) lcm_subscribe(lcm, CH_CONTROL, on_control, t);
+  if (h->control && !can) lcm_subscribe(lcm, CH_CONTROL, on_control, t);
   return 0;
 }
 
-int gd_transport_start(gd_transport* t, const char* url, gd_counters* k,
+int gd_transport_start(gd_transport* t, const char* url, const char* spec, gd_counters* k,
                        const gd_handlers* h, void* user, char* err, size_t errsz) {
   int sigfd = gd_signals_install();
   if (sigfd < 0) {
     snprintf(err, errsz, "cannot install the signal handlers: %s", strerror(errno));
     return GRIND_EIO;
   }
-  int rc = gd_transport_open(t, url, sigfd, k, h, err, errsz);
+  int rc = gd_transport_open(t, url, spec, sigfd, k, h, err, errsz);
   t->h.user = user;
   return rc;
 }
@@ -69,10 +79,13 @@ int gd_transport_start(gd_transport* t, const char* url, gd_counters* k,
 void gd_transport_close(gd_transport* t) {
   if (t->lcm) lcm_destroy(t->lcm);
   t->lcm = NULL;
+  gd_cantransport_close(t);
 }
 
 int gd_transport_wait(gd_transport* t, double timeout_s) {
-  int lfd = lcm_get_fileno(t->lcm);
+  /* frames the CAN layer has buffered do not make its descriptor readable */
+  if (t->can && gd_cantransport_handle(t) > 0) return 1;
+  int lfd = lcm_get_fileno(t->lcm), cfd = gd_cantransport_fd(t);
   if (timeout_s < 0) timeout_s = 0;
   struct timeval tv = {(time_t)timeout_s,
                        (suseconds_t)((timeout_s - (double)(time_t)timeout_s) * 1e6)};
@@ -80,17 +93,24 @@ int gd_transport_wait(gd_transport* t, double timeout_s) {
   FD_ZERO(&fds);
   FD_SET(lfd, &fds);
   FD_SET(t->sigfd, &fds);
-  int r = select((lfd > t->sigfd ? lfd : t->sigfd) + 1, &fds, NULL, NULL, &tv);
+  int maxfd = lfd > t->sigfd ? lfd : t->sigfd;
+  if (cfd >= 0) {
+    FD_SET(cfd, &fds);
+    if (cfd > maxfd) maxfd = cfd;
+  }
+  int r = select(maxfd + 1, &fds, NULL, NULL, &tv);
   if (r <= 0) return 0; /* timeout, or EINTR: the signal shows in the pipe next time */
   if (FD_ISSET(t->sigfd, &fds) && gd_signal_pending(t->sigfd)) {
     t->interrupted = 1;
     return -1;
   }
+  int handled = 0;
   if (FD_ISSET(lfd, &fds)) {
     lcm_handle(t->lcm);
-    return 1;
+    handled = 1;
   }
-  return 0;
+  if (cfd >= 0 && FD_ISSET(cfd, &fds) && gd_cantransport_handle(t) > 0) handled = 1;
+  return handled;
 }
 
 int gd_transport_drain(gd_transport* t) {
@@ -101,17 +121,20 @@ int gd_transport_drain(gd_transport* t) {
 
 void gd_send_axis(gd_transport* t, grindmsg_axis_state_t* m) {
   m->utime = gd_utime();
-  grindmsg_axis_state_t_publish(t->lcm, CH_AXIS, m);
+  if (t->can) gd_cantransport_send(t, GD_CANMSG_AXIS, m);
+  else grindmsg_axis_state_t_publish(t->lcm, CH_AXIS, m);
 }
 
 void gd_send_force(gd_transport* t, grindmsg_process_force_t* m) {
   m->utime = gd_utime();
-  grindmsg_process_force_t_publish(t->lcm, CH_FORCE, m);
+  if (t->can) gd_cantransport_send(t, GD_CANMSG_FORCE, m);
+  else grindmsg_process_force_t_publish(t->lcm, CH_FORCE, m);
 }
 
 void gd_send_control(gd_transport* t, grindmsg_run_control_t* m) {
   m->utime = gd_utime();
-  grindmsg_run_control_t_publish(t->lcm, CH_CONTROL, m);
+  if (t->can) gd_cantransport_send(t, GD_CANMSG_CONTROL, m);
+  else grindmsg_run_control_t_publish(t->lcm, CH_CONTROL, m);
 }
 
 void gd_send_surface(gd_transport* t, grindmsg_surface_snapshot_t* m) {

@@ -28,6 +28,7 @@ typedef struct options {
   const char *conf_path, *url, *record, *status_out, *mode;
   double status_hz, retransmit_ms, peer_timeout_s, wait_peer_s, period_us, await_s;
   int hold_max;
+  const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
 } options;
 
 /* The record file: GRIND_REC_NCOLS doubles a row, one row per step from step 0. */

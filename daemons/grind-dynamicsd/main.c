@@ -29,6 +29,7 @@ static void usage(FILE* f) {
           "The machine-dynamics daemon of the libgrind co-simulation (lockstep or soft real time).\n"
           "  -c, --config FILE        run configuration (key = value; see docs/cosim.md)\n"
           "  -u, --lcm-url URL        LCM URL (default " GD_DEFAULT_URL ")\n"
+          "  -X, --transport T        the per-step messages: " GD_TRANSPORT_HELP "\n"
           "  -o, --record FILE        per-step records, GRIND_REC_NCOLS float64 a row\n"
           "  -S, --status-out FILE    final status report, JSON\n"
           "  -r, --status-hz HZ       status/heartbeat rate (default 10)\n"
@@ -47,7 +48,7 @@ static void usage(FILE* f) {
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", 10, 50, 5, 10, 1000, 0, 5};
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", 10, 50, 5, 10, 1000, 0, 5, "lcm"};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
       {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
@@ -55,10 +56,10 @@ static int parse_options(int argc, char** argv, options* o) {
       {"peer-timeout-s", required_argument, 0, 'T'}, {"wait-peer-s", required_argument, 0, 'w'},
       {"help", no_argument, 0, 'h'},                {"mode", required_argument, 0, 'm'},
       {"period-us", required_argument, 0, 'p'},     {"hold-periods", required_argument, 0, 'H'},
-      {"await-resume-s", required_argument, 0, 'A'},
+      {"await-resume-s", required_argument, 0, 'A'}, {"transport", required_argument, 0, 'X'},
       {0, 0, 0, 0}};
   int c;
-  while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:h", opts, NULL)) != -1) {
+  while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:X:h", opts, NULL)) != -1) {
     switch (c) {
       case 'c': o->conf_path = optarg; break;
       case 'u': o->url = optarg; break;
@@ -72,6 +73,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 'p': o->period_us = atof(optarg); break;
       case 'H': o->hold_max = atoi(optarg); break;
       case 'A': o->await_s = atof(optarg); break;
+      case 'X': o->transport = optarg; break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -212,7 +214,8 @@ int main(int argc, char** argv) {
   }
   d.resume_req = -1;
   d.rt = !strcmp(d.opt.mode, "realtime");
-  if (gd_transport_start(&d.t, d.opt.url, &d.k, &dyn_handlers, &d, err, sizeof err) < 0) {
+  if (gd_transport_start(&d.t, d.opt.url, d.opt.transport, &d.k, &dyn_handlers, &d, err,
+                         sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }

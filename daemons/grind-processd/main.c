@@ -27,6 +27,7 @@ static void usage(FILE* f) {
           "The process daemon of the libgrind co-simulation: z-buffer and force model.\n"
           "  -c, --config FILE       run configuration (key = value; see docs/cosim.md)\n"
           "  -u, --lcm-url URL       LCM URL (default " GD_DEFAULT_URL ")\n"
+          "  -X, --transport T       the per-step messages: " GD_TRANSPORT_HELP "\n"
           "  -s, --surface-out FILE  final z-buffer heights, nx*ny float64 (at exit)\n"
           "  -S, --status-out FILE   final status report, JSON (at exit)\n"
           "  -r, --status-hz HZ      status/heartbeat rate on GRIND_STATUS (default 10)\n"
@@ -44,7 +45,7 @@ static void usage(FILE* f) {
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 1000, 5, 2, 0};
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 1000, 5, 2, 0, "lcm"};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},      {"lcm-url", required_argument, 0, 'u'},
       {"surface-out", required_argument, 0, 's'}, {"status-out", required_argument, 0, 'S'},
@@ -52,9 +53,9 @@ static int parse_options(int argc, char** argv, options* o) {
       {"mode", required_argument, 0, 'm'},        {"period-us", required_argument, 0, 'p'},
       {"hold-periods", required_argument, 0, 'H'}, {"checkpoint-dir", required_argument, 0, 'k'},
       {"keep-checkpoints", required_argument, 0, 'K'}, {"resume", no_argument, 0, 'R'},
-      {0, 0, 0, 0}};
+      {"transport", required_argument, 0, 'X'}, {0, 0, 0, 0}};
   int c;
-  while ((c = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:Rh", opts, NULL)) != -1) {
+  while ((c = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:RX:h", opts, NULL)) != -1) {
     switch (c) {
       case 'c': o->conf_path = optarg; break;
       case 'u': o->url = optarg; break;
@@ -67,6 +68,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 'k': o->ckpt_dir = optarg; break;
       case 'K': o->keep = atoi(optarg); break;
       case 'R': o->resume = 1; break;
+      case 'X': o->transport = optarg; break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -219,7 +221,8 @@ int main(int argc, char** argv) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 2;
   }
-  if (gd_transport_start(&d.t, d.opt.url, &d.k, &proc_handlers, &d, err, sizeof err) < 0) {
+  if (gd_transport_start(&d.t, d.opt.url, d.opt.transport, &d.k, &proc_handlers, &d, err,
+                         sizeof err) < 0) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }

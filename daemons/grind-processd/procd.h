@@ -28,6 +28,7 @@ typedef struct options {
   const char *conf_path, *url, *surface_out, *status_out, *mode, *ckpt_dir;
   double status_hz, period_us;
   int hold_max, keep, resume;
+  const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
 } options;
 
 /* Surface checkpoints (--checkpoint-dir): DIR/stroke-NNNN.ckpt, NNNN the segment's index
