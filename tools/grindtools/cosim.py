@@ -17,6 +17,11 @@ the same configuration bit for bit.  This module:
      grind-dynamicsd, waits for the programme, stops everything cleanly;
   3. writes under --out: the LCM log, forces.csv and summary.json in sim's formats, the
      surface (surface.gsf), the daemons' status reports (status.json) and pictures.
+
+With --transport can the per-step messages (axis states, forces, run controls) travel as
+CAN frames (docs/cantransport.md) on a grind-canbus started in the same namespace (lo
+only), and the bus's frame counts and load go into the summary; status and surface
+snapshots stay on LCM.
 """
 
 from __future__ import annotations
@@ -43,6 +48,9 @@ MCAST_ROUTE = "239.255.76.0/24"
 LCM_LOGGER = "/usr/bin/lcm-logger"   # Debian's 1.3.1 (takes --lcm-url=)
 CHANNELS = ["GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL",
             "GRIND_SURFACE"]
+CAN_BUS = "grind"                    # the bus grind-canbus carries in the namespace
+CAN_PORT = 29536                     # grind-canbus's (and socketcand's) default port
+TRANSPORTS = ("lcm", "can")
 
 
 class CosimError(RuntimeError):
@@ -134,6 +142,111 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
     return sent
 
 
+def _start_canbus(build: Path, work: Path, env: dict) -> tuple[subprocess.Popen, str]:
+    """grind-canbus with the bus CAN_BUS on 127.0.0.1:CAN_PORT (inside the namespace: lo
+    only), its stdout in work/canbus.txt; returns it and the gd_can URL it printed."""
+    hub = build / "daemons" / "can" / "grind-canbus"
+    if not os.access(hub, os.X_OK):
+        raise CosimError(f"{hub} not found: build first (./grind build)")
+    out = open(work / "canbus.txt", "w")
+    p = subprocess.Popen([str(hub), CAN_BUS, "--port", str(CAN_PORT)], stdout=out,
+                         stderr=subprocess.STDOUT, env=env)
+    out.close()
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 5:
+        text = (work / "canbus.txt").read_text()
+        for word in text.split():
+            if word.startswith("socketcand:127.0.0.1:"):
+                return p, word
+        if p.poll() is not None:
+            break
+        time.sleep(0.01)
+    _stop(p, signal.SIGTERM, 5)
+    raise CosimError(f"grind-canbus did not start: {(work / 'canbus.txt').read_text()[-500:]}")
+
+
+def _stop_canbus(p: subprocess.Popen, work: Path) -> dict | None:
+    """Stops the hub (SIGINT: it prints its JSON report at exit) and returns the report."""
+    _stop(p, signal.SIGINT, 5)
+    for line in reversed((work / "canbus.txt").read_text().splitlines()):
+        if line.startswith("{"):
+            try:
+                return json.loads(line)
+            except json.JSONDecodeError:
+                return None
+    return None
+
+
+def _can_fuzz(url: str, count: int, seed: int, stop_at: float) -> dict[str, int]:
+    """Joins the bus as a stock python-can client and sends count hostile frame groups,
+    a kind each in turn (docs/cantransport.md, "Untrusted frames"): wrong DLCs, unknown
+    identifiers in the transport's block, sets with a member missing or repeated, sets
+    whose members carry two counters, whole sets of NaN-like byte patterns (0xFF.., the
+    IEEE quiet NaN 7FF8..) at a step no daemon is at, and frames of other users of a bus
+    (CANopen SYNC, heartbeat, a PDO, an extended id).  Nothing it sends can be taken for a
+    message of the run."""
+    import can
+    hostport, bus_name = url[len("socketcand:"):].split("/")
+    host, port = hostport.rsplit(":", 1)
+    rng = np.random.default_rng(seed)
+    bus = can.Bus(interface="socketcand", host=host, port=int(port), channel=bus_name,
+                  tcp_tune=True)
+    time.sleep(0.05)   # the hub's join hold
+    nan = bytes.fromhex("000000000000f87f")
+    kinds = ["wrong_dlc", "unknown_id", "missing_member", "repeated_member", "mixed_counters",
+             "nan_pattern", "foreign"]
+    sent = {k: 0 for k in kinds}
+
+    def frame(i: int, data: bytes, ext: bool = False) -> None:
+        bus.send(can.Message(arbitration_id=i, data=data, is_extended_id=ext))
+
+    def members(base: int, n: int, ctr: int) -> list[tuple[int, bytes]]:
+        # a set at a step of 0x7FFFFF00 + ctr (no run gets there), random values
+        return [(base + j, bytes([ctr]) + (b"\xff\xff\x7f" + rng.bytes(4) if j == 0
+                                          else rng.bytes(7))) for j in range(n)]
+    try:
+        for i in range(count):
+            if time.monotonic() > stop_at:
+                break
+            kind = kinds[i % len(kinds)]
+            base, n = [(0x110, 7), (0x120, 7), (0x130, 3)][int(rng.integers(3))]
+            ctr = int(rng.integers(256))
+            if kind == "wrong_dlc":
+                dlc = int(rng.integers(0, 8))
+                frame(base + int(rng.integers(n)), rng.bytes(dlc))
+            elif kind == "unknown_id":
+                frame(base + int(rng.integers(n, 16)), rng.bytes(8))
+            elif kind == "missing_member":
+                m = members(base, n, ctr)
+                del m[int(rng.integers(1, n))]
+                for j, d in m:
+                    frame(j, d)
+            elif kind == "repeated_member":
+                m = members(base, n, ctr)
+                k = int(rng.integers(n - 1))
+                m.insert(k + 1, m[k])
+                for j, d in m:
+                    frame(j, d)
+            elif kind == "mixed_counters":
+                for q, (j, d) in enumerate(members(base, n, ctr)):
+                    frame(j, bytes([(ctr + (q >= n // 2)) & 0xFF]) + d[1:])
+            elif kind == "nan_pattern":
+                pattern = (b"\xff" * 8) if i % 2 else nan
+                body = (pattern * 7)[:7 * n]
+                body = b"\xff\xff\x7f" + body[3:]        # at step 0x7FFFFFxx
+                for j in range(n):
+                    frame(base + j, bytes([ctr]) + body[7 * j:7 * j + 7])
+            else:
+                for j, d, ext in ((0x080, b"", False), (0x701, b"\x05", False),
+                                  (0x181, rng.bytes(8), False), (0x110, rng.bytes(8), True)):
+                    frame(j, d, ext)
+            sent[kind] += 1
+            time.sleep(0.002 + 0.02 * float(rng.random()))
+    finally:
+        bus.shutdown()
+    return sent
+
+
 def _raise_priority() -> None:
     try:
         os.setpriority(os.PRIO_PROCESS, 0, -10)
@@ -145,8 +258,12 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int = 5, restart_in_stroke: int = -1,
            restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
-           checkpoints: bool = True, restart_after: str = "") -> int:
+           checkpoints: bool = True, restart_after: str = "", transport: str = "lcm",
+           can_fuzz: int = 0) -> int:
     """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
+    transport="can": a grind-canbus first, and both daemons with --transport can:URL
+    (the per-step messages on it); can_fuzz hostile frame groups sent on that bus during
+    the run (_can_fuzz); the hub's report (frames, bits, load) in run.json's "canbus".
     In real-time mode (mode="realtime") both daemons get --mode realtime --period-us N;
     kill names a daemon to SIGKILL kill_after_s seconds after the start (a test of the
     peer-loss policy).  restart_in_stroke = N >= 0: once the process daemon's checkpoint
@@ -165,8 +282,15 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
     env.pop("NOTIFY_SOCKET", None)
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.monotonic()
-    report: dict = {"lcm_url": LCM_URL, "namespace": "private (unshare --net), lo only"}
+    report: dict = {"lcm_url": LCM_URL, "namespace": "private (unshare --net), lo only",
+                    "transport": transport}
+    hub = None
+    tx: list[str] = []
     try:
+        if transport == "can":
+            hub, can_url = _start_canbus(build, work, env)
+            tx = ["--transport", f"can:{can_url}"]
+            report["can_url"] = can_url
         with open(work / "lcm-logger.txt", "w") as lo:
             # The logger cannot ask for a lost datagram again: it runs at a higher priority
             # than the daemons (nice -10, root), so that it keeps draining its socket.
@@ -180,7 +304,7 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
         ckdir.mkdir(exist_ok=True)
         pargv = [str(d["grind-processd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--surface-out", str(work / "surface.f64"),
-                 "--status-out", str(work / "processd.json"), *rt,
+                 "--status-out", str(work / "processd.json"), *rt, *tx,
                  *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
                    if checkpoints else [])]
         with open(work / "processd.txt", "w") as po:
@@ -190,12 +314,15 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             procs["grind-dynamicsd"] = subprocess.Popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
-                 "--status-out", str(work / "dynamicsd.json"), *rt,
+                 "--status-out", str(work / "dynamicsd.json"), *rt, *tx,
                  *(["--await-resume-s", "10"] if rt and (restart_in_stroke >= 0 or restart_after)
                    else [])], stdout=do,
                 stderr=subprocess.STDOUT, env=env)
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
+        if can_fuzz and hub is not None:
+            time.sleep(0.3)   # let the run begin
+            report["can_fuzz_sent"] = _can_fuzz(report["can_url"], can_fuzz, 2, t0 + timeout_s)
         dyn = procs["grind-dynamicsd"]
         if stall:
             ck = ckdir / "stroke-0000.ckpt"
@@ -247,6 +374,9 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
         for name in ("grind-dynamicsd", "grind-processd", "lcm-logger"):
             if name in procs:
                 _stop(procs[name], signal.SIGTERM if name != "lcm-logger" else signal.SIGINT, 10)
+        if hub is not None:
+            report["canbus"] = _stop_canbus(hub, work)
+            report["canbus_exit_status"] = hub.returncode
     report["exit_status"] = {n: p.returncode for n, p in procs.items()}
     report["wall_s"] = time.monotonic() - t0
     (work / "run.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -259,15 +389,19 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
-        checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "") -> dict:
+        checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "",
+        transport: str = "lcm", can_fuzz: int = 0) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
     returned without records or heights (the survivor's status says how it ended).
     conf_text replaces the run configuration written from cfg (e.g. another setpoint
-    source: docs/cosim.md); cfg still gives the grid."""
+    source: docs/cosim.md); cfg still gives the grid.  transport="can" carries the per-step
+    messages on a CAN bus (docs/cantransport.md), can_fuzz hostile frames on it."""
     if mode not in ("lockstep", "realtime"):
         raise CosimError(f"mode {mode!r}: expected lockstep or realtime")
+    if transport not in TRANSPORTS:
+        raise CosimError(f"transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
     build = build or build_dir()
     daemon_paths(build)
     if os.geteuid() != 0:
@@ -288,7 +422,8 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             "--restart-in-stroke", str(int(restart_in_stroke)), "--restart-after", restart_after,
             "--restart-delay-s", str(restart_delay_s),
             *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
-            *([] if checkpoints else ["--no-checkpoints"])]
+            *([] if checkpoints else ["--no-checkpoints"]),
+            "--transport", transport, "--can-fuzz", str(int(can_fuzz))]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -383,6 +518,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "  forces.csv, summary.json, surface.gsf, waviness.csv, *.png   as ./grind sim\n"
             "  status.json        the daemons' final status (counters, exit status)\n"
             "  run.conf           the run configuration the daemons read\n"
+            "  canbus.json        --transport can: the bus's report (frames, bits, load)\n"
             "Configuration: params/default.toml, then each --config FILE, then flags."))
     add_config_arguments(p)
     p.add_argument("--timeout-s", type=float, default=3600,
@@ -395,6 +531,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hold-periods", type=int, default=5, metavar="H",
                    help="real time: use a held peer message for at most H periods, then "
                         "a safe stop (default 5)")
+    p.add_argument("--transport", choices=TRANSPORTS, default="lcm",
+                   help="how the per-step messages travel: lcm (default) or can (CAN frames "
+                        "on a grind-canbus in the namespace, docs/cantransport.md; the bus "
+                        "load in summary.json)")
     p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
     p.add_argument("--no-checkpoints", action="store_true",
                    help="no surface checkpoints (they cost a z-buffer of disk per stroke; "
@@ -419,13 +559,16 @@ def cmd_cosim(args: argparse.Namespace) -> int:
             raise cfgmod.ConfigError(f"--period-us {args.period_us}: expected 10..1000000")
         facts = run(cfg, work, timeout_s=args.timeout_s, mode=args.mode,
                     period_us=args.period_us, hold_periods=args.hold_periods,
-                    checkpoints=not args.no_checkpoints)
+                    checkpoints=not args.no_checkpoints, transport=args.transport)
         res = result_of(cfg, facts)
         summ = outputs.summary(res)
         summ["wall_time_s"] = facts["wall_s"]
-        summ["cosim"] = {"mode": args.mode, "lcm_url": LCM_URL,
+        summ["cosim"] = {"mode": args.mode, "transport": args.transport, "lcm_url": LCM_URL,
                          "steps_per_s": summ["steps"] / max(facts["report"]["wall_s"], 1e-9),
                          "status": facts["status"], "run": facts["report"]}
+        bus = can_bus_summary(facts, args.mode, args.period_us)
+        if bus:
+            summ["cosim"]["can"] = bus
 
         def write(tmp: Path) -> None:
             write_run_files(tmp, res, summ, cfg, ", co-simulation", not args.no_pictures)
@@ -433,6 +576,8 @@ def cmd_cosim(args: argparse.Namespace) -> int:
                                                      "run": facts["report"]})
             for f in ("cosim.lcmlog", "run.conf"):
                 shutil.copy2(work / f, tmp / f)
+            if bus:
+                outputs.write_json(tmp / "canbus.json", facts["report"]["canbus"])
         outputs.staged(out, write)
     except CosimError as e:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
@@ -443,7 +588,45 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         print(f"cosim: {summ['steps']} {args.mode} steps in {facts['report']['wall_s']:.2f} s "
               f"({summ['cosim']['steps_per_s']:.0f} steps/s); Fn = {fmt(summ['fn_mean_N'], '.2f')} N, "
               f"Ft = {fmt(summ['ft_mean_N'], '.2f')} N -> {out}/")
+        if bus:
+            per = "period" if args.mode == "realtime" else "step"
+            print(f"cosim: CAN bus: {bus['frames']} frames, {bus['bits_per_exchange_nominal']:.0f}"
+                  f"..{bus['bits_per_exchange_worst']:.0f} bits a {per}; load "
+                  f"{100 * bus['load_avg_nominal']:.1f} % average, "
+                  f"{100 * bus['load_peak_window_worst']:.1f} % peak (worst-case stuffing) of "
+                  f"{bus['bitrate'] / 1e6:g} Mbit/s; {bus['overload_windows']} overloaded "
+                  f"windows")
     return 0
+
+
+def can_bus_summary(facts: dict, mode: str, period_us: int) -> dict | None:
+    """The bus's figures of a --transport can run (grind-canbus's report, docs/can.md):
+    frames and bits, and per step (lockstep: a message pair a step) or per period (real
+    time: a pair a period), with the load at the hub's bitrate; None for an LCM run."""
+    rep = facts["report"].get("canbus")
+    if not rep or not rep.get("buses"):
+        return None
+    b = next((x for x in rep["buses"] if x["name"] == CAN_BUS), rep["buses"][0])
+    steps = max(1, int(facts["records"].shape[0]) if facts.get("records") is not None else 1)
+    exchanges = steps
+    if mode == "realtime":
+        st = facts["status"].get("grind-dynamicsd") or {}
+        exchanges = max(1, int(st.get("rt_periods", steps)))
+    out = {k: b[k] for k in ("frames", "bits_nominal", "bits_worst", "load_avg_nominal",
+                             "load_avg_worst", "load_peak_window_nominal",
+                             "load_peak_window_worst", "overload_windows", "dropped_slow")}
+    out.update({"bitrate": rep["bitrate"], "window_ms": rep["window_ms"],
+                "uptime_s": rep["uptime_s"], "steps": steps,
+                "bits_per_step_nominal": b["bits_nominal"] / steps,
+                "bits_per_step_worst": b["bits_worst"] / steps,
+                "exchanges": exchanges,
+                "bits_per_exchange_nominal": b["bits_nominal"] / exchanges,
+                "bits_per_exchange_worst": b["bits_worst"] / exchanges})
+    if mode == "realtime":
+        # the load the exchange alone puts on the bus at this period
+        out["load_at_period_nominal"] = out["bits_per_exchange_nominal"] / (1e-6 * period_us) / rep["bitrate"]
+        out["load_at_period_worst"] = out["bits_per_exchange_worst"] / (1e-6 * period_us) / rep["bitrate"]
+    return out
 
 
 def _main(argv: list[str]) -> int:
@@ -462,10 +645,13 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--restart-after", default="")
     ap.add_argument("--stall", type=float, nargs=2, default=None)
     ap.add_argument("--no-checkpoints", action="store_true")
+    ap.add_argument("--transport", choices=TRANSPORTS, default="lcm")
+    ap.add_argument("--can-fuzz", type=int, default=0)
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
-                  tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after)
+                  tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after,
+                  a.transport, a.can_fuzz)
 
 
 if __name__ == "__main__":
