@@ -35,6 +35,7 @@ typedef struct options {
   const char* cnc_log;          /* --cnc-log FILE: the demand of every period, or NULL */
   double cnc_home_m[3];         /* the axes' positions at power-up */
   double cnc_wait_s, cnc_timeout_ms;
+  const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
 } options;
 
 struct dynd;
