@@ -1,12 +1,14 @@
 # The co-simulation daemons: small C programs on libgrind and the generated LCM types.
 # Linked statically to libgrind so that the installed daemons need no library path.
 #   common/            what both use: plumbing (gd_common), the transport (gd_transport:
-#                      LCM, or the per-step messages on CAN as the frames of gd_canmsg),
-#                      the messages packed and checked (gd_wire)
+#                      LCM's wire on the daemons' own sockets (gd_udpm), or the per-step
+#                      messages on CAN as the frames of gd_canmsg), the messages packed and
+#                      checked (gd_wire)
 #   grind-dynamicsd/   the setpoint source, structure and effects (modules: dynd.h)
 #   grind-processd/    the z-buffer and force model (modules: procd.h)
 #   can/               the CAN layer (gd_can.h) and grind-canbus: added by the top level
 add_library(grind_daemon_common STATIC common/gd_common.c common/gd_transport_lcm.c
+                                       common/gd_udpm.c
                                        common/gd_transport_can.c common/gd_canmsg.c
                                        common/gd_wire.c)
 target_include_directories(grind_daemon_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)

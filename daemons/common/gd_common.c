@@ -108,6 +108,13 @@ void gd_watchdog_tick(void) {
 
 /* ---- status ------------------------------------------------------------------------ */
 
+const char* const gd_channel_names[GD_CHANNELS] = {
+    "GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL",
+    "GRIND_SURFACE"};
+const char* const gd_refused_names[GD_REFUSED_N] = {
+    "oversize", "truncated", "fragment", "bad_magic", "no_terminator", "bad_channel",
+    "wrong_size", "bad_fingerprint"};
+
 static void json_string(FILE* f, const char* s) {
   fputc('"', f);
   for (; s && *s; s++) {
@@ -153,6 +160,18 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
             (long long)k->can_bad_payload, (long long)k->can_rx_messages,
             (long long)k->can_tx_frames, (long long)k->can_tx_refused,
             (long long)k->can_tx_errors, k->can_broken ? "true" : "false");
+  if (k->udpm) {
+    fprintf(f, ",\n  \"udpm\": {\"datagrams\": %lld, \"delivered\": %lld, \"ignored\": %lld, "
+               "\"refused\": {", (long long)k->udpm_datagrams, (long long)k->udpm_delivered,
+            (long long)k->udpm_ignored);
+    for (int i = 0; i < GD_REFUSED_N; i++)
+      fprintf(f, "%s\"%s\": %lld", i ? ", " : "", gd_refused_names[i],
+              (long long)k->udpm_refused[i]);
+    fprintf(f, "}, \"kernel_dropped\": %lld, \"recv_errors\": %lld, \"tx_errors\": %lld, "
+               "\"rcvbuf\": %d}",
+            (long long)k->udpm_kernel_dropped, (long long)k->udpm_recv_errors,
+            (long long)k->udpm_tx_errors, k->udpm_rcvbuf);
+  }
   fprintf(f, "%s%s\n}\n", extra && *extra ? ",\n" : "", extra ? extra : "");
   int bad = ferror(f);
   if (fclose(f) != 0 || bad) return GRIND_EIO;

@@ -41,6 +41,24 @@ void gd_watchdog_tick(void);
 
 /* ---- status ------------------------------------------------------------------------ */
 
+/* The LCM channels, in this order wherever they are counted (GD_CH_*). */
+enum { GD_CH_AXIS, GD_CH_FORCE, GD_CH_STATUS, GD_CH_CONTROL, GD_CH_SURFACE, GD_CHANNELS };
+extern const char* const gd_channel_names[GD_CHANNELS];
+
+/* Why a datagram was refused (gd_udpm.h), in the order it is checked. */
+enum {
+  GD_REFUSED_OVERSIZE,        /* longer than any message of the daemons' can be */
+  GD_REFUSED_TRUNCATED,       /* shorter than the 8-byte header */
+  GD_REFUSED_FRAGMENT,        /* "LC03": a fragment of a large message (the daemons' never are) */
+  GD_REFUSED_BAD_MAGIC,       /* neither "LC02" nor "LC03" */
+  GD_REFUSED_NO_TERMINATOR,   /* no NUL ends the channel within 64 bytes or the datagram */
+  GD_REFUSED_BAD_CHANNEL,     /* an empty channel, or bytes outside printable ASCII */
+  GD_REFUSED_WRONG_SIZE,      /* a listened-to channel, a payload not its type's size */
+  GD_REFUSED_BAD_FINGERPRINT, /* the right size, another type's fingerprint */
+  GD_REFUSED_N
+};
+extern const char* const gd_refused_names[GD_REFUSED_N];
+
 typedef struct gd_counters {
   int64_t rx_ok, rx_bad_decode, rx_bad_value, rx_bad_step, rx_duplicate;
   int64_t tx_retransmit, deadline_misses, late, lost, process_warnings;
@@ -52,6 +70,15 @@ typedef struct gd_counters {
   int64_t can_rx_frames, can_ignored, can_bad_frame, can_bad_sequence, can_sets_dropped;
   int64_t can_bad_payload, can_rx_messages, can_tx_frames, can_tx_refused, can_tx_errors;
   int can_broken;
+  /* The LCM datagrams (gd_udpm.h; docs/cosim.md, "Untrusted input"; reported when udpm is
+   * set): received, handed to a handler, ignored (well formed, on a channel not listened
+   * to), refused by reason (GD_REFUSED_*: their sum is in rx_bad_decode), dropped by the
+   * kernel for want of buffer (SO_RXQ_OVFL), receive and send errors; the receive buffer
+   * the kernel granted. */
+  int udpm;
+  int64_t udpm_datagrams, udpm_delivered, udpm_ignored, udpm_refused[GD_REFUSED_N];
+  int64_t udpm_kernel_dropped, udpm_recv_errors, udpm_tx_errors;
+  int udpm_rcvbuf;
 } gd_counters;
 
 /* Writes the status as JSON to path (atomically: path.tmp then rename); extra is a JSON

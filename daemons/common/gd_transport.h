@@ -1,8 +1,9 @@
 /*
- * gd_transport.h -- how the daemons' messages travel: over LCM (gd_transport_lcm.c), or
- * with the per-step exchange on a CAN bus (gd_transport_can.c, --transport can:URL).  A
- * daemon opens a transport with its handlers, sends with gd_send_*, and waits or drains;
- * the transport decodes, and refuses (and counts in rx_bad_decode) every datagram or
+ * gd_transport.h -- how the daemons' messages travel: over LCM (gd_transport_lcm.c: LCM's
+ * UDP multicast wire on the daemon's own sockets, gd_udpm.h), or with the per-step
+ * exchange on a CAN bus (gd_transport_can.c, --transport can:URL).  A daemon opens a
+ * transport with its handlers, sends with gd_send_*, and waits or drains; the transport
+ * decodes, and refuses (and counts in rx_bad_decode, and by reason) every datagram or
  * frame that is not part of exactly one well-formed message of its channel's type, so
  * that a handler only ever sees a decoded message (whose values it still checks:
  * gd_wire.h), whichever way it came.
@@ -16,19 +17,20 @@
 #define GD_TRANSPORT_H
 
 #include "gd_common.h"
+#include "gd_udpm.h" /* GD_DEFAULT_URL */
 #include "grindmsg_axis_state_t.h"
 #include "grindmsg_daemon_status_t.h"
 #include "grindmsg_process_force_t.h"
 #include "grindmsg_run_control_t.h"
 #include "grindmsg_surface_snapshot_t.h"
 
-#define GD_DEFAULT_URL "udpm://239.255.76.67:7667?ttl=0"
 /* --transport: "lcm" (the default), "can:URL" with a gd_can URL, or "can:BUS", short for
  * can:socketcand:127.0.0.1:29536/BUS (grind-canbus's default port). */
 #define GD_TRANSPORT_HELP "lcm (default), or can:BUS (grind-canbus on 127.0.0.1:29536) or can:URL (a gd_can URL)"
 #define GD_CANBUS_DEFAULT "socketcand:127.0.0.1:29536/"
 
 struct gd_cantransport;
+struct gd_udpm;
 
 /* What a daemon wants to hear; a NULL handler: the channel is not subscribed. */
 typedef struct gd_handlers {
@@ -40,7 +42,7 @@ typedef struct gd_handlers {
 } gd_handlers;
 
 typedef struct gd_transport {
-  void* lcm;                    /* lcm_t* */
+  struct gd_udpm* udpm;         /* LCM's wire, the daemon's own sockets */
   struct gd_cantransport* can;  /* the per-step messages on CAN (NULL: all on LCM) */
   int sigfd;                    /* the self-pipe of gd_signals_install */
   int interrupted;              /* a SIGINT or SIGTERM arrived */
@@ -57,10 +59,15 @@ int gd_transport_open(gd_transport* t, const char* url, const char* spec, int si
 int gd_transport_start(gd_transport* t, const char* url, const char* spec, gd_counters* k,
                        const gd_handlers* h, void* user, char* err, size_t errsz);
 void gd_transport_close(gd_transport* t);
-/* Waits up to timeout_s for a message or a signal and handles one message: 1 handled, 0
- * nothing came, -1 a signal (t->interrupted is set). */
+/* Waits up to timeout_s for a datagram, a frame or a signal and handles what is waiting
+ * (at most GD_TRANSPORT_BATCH datagrams: a flood cannot hold a daemon here): 1 something
+ * came (a message, or a datagram refused or ignored), 0 nothing, -1 a signal
+ * (t->interrupted is set). */
+#define GD_TRANSPORT_BATCH 64
 int gd_transport_wait(gd_transport* t, double timeout_s);
-/* Handles every message already waiting, without blocking: how many, or -1 on a signal. */
+/* Handles what is already waiting, without blocking, but at most GD_TRANSPORT_DRAIN
+ * datagrams (the rest waits for the next call): how many were read, or -1 on a signal. */
+#define GD_TRANSPORT_DRAIN 1024
 int gd_transport_drain(gd_transport* t);
 
 /* Send; the utime fields are stamped here. */

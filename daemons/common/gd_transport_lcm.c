@@ -2,42 +2,91 @@
  * gd_transport_lcm.c -- the daemons' transport over LCM (see gd_transport.h), and the
  * dispatch to the CAN back end (gd_transport_can.c) for the per-step messages when the
  * daemon runs with --transport can:URL: then the axis states, forces and run controls
- * are neither subscribed to nor published on LCM.
+ * are neither listened to nor published on LCM.
+ *
+ * LCM's wire is read and written on the daemon's own sockets (gd_udpm.h), not through
+ * liblcm's receive thread: only small messages ("LC02") of the channels listened to, of
+ * exactly their type's size and fingerprint, reach the lcm-gen decoders and then the
+ * handlers; every other datagram is counted by reason and dropped.  liblcm's fragment
+ * reassembly, which a single crafted datagram crashes, never sees one.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/select.h>
 #include <unistd.h>
 
-#include <lcm/lcm.h>
-
 #include "gd_canmsg.h"
 #include "gd_transport.h"
+#include "gd_udpm.h"
 
-#define CH_AXIS "GRIND_AXIS_STATE"
-#define CH_FORCE "GRIND_PROCESS_FORCE"
-#define CH_STATUS "GRIND_STATUS"
-#define CH_CONTROL "GRIND_RUN_CONTROL"
-#define CH_SURFACE "GRIND_SURFACE"
-
-/* One handler per type: decode exactly one whole message (untrusted input: a short, long
- * or malformed payload is refused and counted), then hand it on. */
-#define GD_HANDLER(type, field)                                                        \
-  static void on_##field(const lcm_recv_buf_t* rb, const char* ch, void* user) {       \
-    gd_transport* t = user;                                                            \
+/* One deliverer per type: the payload is exactly the type's size (fixed-size types);
+ * decode it (a wrong fingerprint is refused and counted), then hand it on. */
+#define GD_DELIVER(type, field)                                                        \
+  static void deliver_##field(gd_transport* t, const unsigned char* p, size_t n) {     \
     grindmsg_##type m;                                                                 \
-    if (grindmsg_##type##_decode(rb->data, 0, (int)rb->data_size, &m) != (int)rb->data_size) { \
+    if (grindmsg_##type##_decode(p, 0, (int)n, &m) != (int)n) {                        \
+      t->k->udpm_refused[GD_REFUSED_BAD_FINGERPRINT]++;                                \
       t->k->rx_bad_decode++;                                                           \
       return;                                                                          \
     }                                                                                  \
+    t->k->udpm_delivered++;                                                            \
     t->h.field(t->h.user, &m);                                                         \
   }
-GD_HANDLER(axis_state_t, axis)
-GD_HANDLER(process_force_t, force)
-GD_HANDLER(daemon_status_t, status)
-GD_HANDLER(run_control_t, control)
+GD_DELIVER(axis_state_t, axis)
+GD_DELIVER(process_force_t, force)
+GD_DELIVER(daemon_status_t, status)
+GD_DELIVER(run_control_t, control)
+
+/* The encoded size of each channel's type (all are fixed size). */
+static int encoded_size(int ch) {
+  static const grindmsg_axis_state_t a;
+  static const grindmsg_process_force_t f;
+  static const grindmsg_daemon_status_t s;
+  static const grindmsg_run_control_t c;
+  static const grindmsg_surface_snapshot_t z;
+  switch (ch) {
+    case GD_CH_AXIS: return grindmsg_axis_state_t_encoded_size(&a);
+    case GD_CH_FORCE: return grindmsg_process_force_t_encoded_size(&f);
+    case GD_CH_STATUS: return grindmsg_daemon_status_t_encoded_size(&s);
+    case GD_CH_CONTROL: return grindmsg_run_control_t_encoded_size(&c);
+    default: return grindmsg_surface_snapshot_t_encoded_size(&z);
+  }
+}
+
+/* Whether the daemon listens to channel ch on LCM. */
+static int listens(const gd_transport* t, int ch) {
+  switch (ch) {
+    case GD_CH_AXIS: return t->h.axis && !t->can;
+    case GD_CH_FORCE: return t->h.force && !t->can;
+    case GD_CH_STATUS: return t->h.status != NULL;
+    case GD_CH_CONTROL: return t->h.control && !t->can;
+    default: return 0;
+  }
+}
+
+/* A well-formed small message: to its deliverer, or ignored (another channel). */
+static void dispatch(gd_transport* t, const char* channel, const unsigned char* p, size_t n) {
+  int ch = 0;
+  while (ch < GD_CHANNELS && strcmp(channel, gd_channel_names[ch]) != 0) ch++;
+  if (ch == GD_CHANNELS || !listens(t, ch)) {
+    t->k->udpm_ignored++;
+    return;
+  }
+  if (n != (size_t)encoded_size(ch)) {
+    t->k->udpm_refused[GD_REFUSED_WRONG_SIZE]++;
+    t->k->rx_bad_decode++;
+    return;
+  }
+  switch (ch) {
+    case GD_CH_AXIS: deliver_axis(t, p, n); break;
+    case GD_CH_FORCE: deliver_force(t, p, n); break;
+    case GD_CH_STATUS: deliver_status(t, p, n); break;
+    default: deliver_control(t, p, n); break;
+  }
+}
 
 int gd_transport_open(gd_transport* t, const char* url, const char* spec, int sigfd,
                       gd_counters* k, const gd_handlers* h, char* err, size_t errsz) {
@@ -50,17 +99,18 @@ int gd_transport_open(gd_transport* t, const char* url, const char* spec, int si
     int rc = gd_cantransport_open(t, spec, err, errsz);
     if (rc < 0) return rc;
   }
-  lcm_t* lcm = lcm_create(url);
-  if (!lcm) {
-    snprintf(err, errsz, "cannot open LCM at %s", url);
+  if (!(t->udpm = calloc(1, sizeof *t->udpm))) {
+    snprintf(err, errsz, "out of memory for the LCM transport");
     gd_cantransport_close(t);
-    return GRIND_EIO;
+    return GRIND_ENOMEM;
   }
-  t->lcm = lcm;
-  if (h->axis && !can) lcm_subscribe(lcm, CH_AXIS, on_axis, t);
-  if (h->force && !can) lcm_subscribe(lcm, CH_FORCE, on_force, t);
-  if (h->status) lcm_subscribe(lcm, CH_STATUS, on_status, t);
-  if (h->control && !can) lcm_subscribe(lcm, CH_CONTROL, on_control, t);
+  int rc = gd_udpm_open(t->udpm, url, k, err, errsz);
+  if (rc < 0) {
+    free(t->udpm);
+    t->udpm = NULL;
+    gd_cantransport_close(t);
+    return rc;
+  }
   return 0;
 }
 
@@ -77,15 +127,36 @@ int gd_transport_start(gd_transport* t, const char* url, const char* spec, gd_co
 }
 
 void gd_transport_close(gd_transport* t) {
-  if (t->lcm) lcm_destroy(t->lcm);
-  t->lcm = NULL;
+  if (t->udpm) {
+    gd_udpm_close(t->udpm);
+    free(t->udpm);
+  }
+  t->udpm = NULL;
   gd_cantransport_close(t);
 }
 
-int gd_transport_wait(gd_transport* t, double timeout_s) {
+/* Reads up to max datagrams already waiting and hands each message on; how many. */
+static int read_datagrams(gd_transport* t, int max) {
+  int n = 0;
+  const char* channel;
+  const unsigned char* p;
+  size_t len;
+  while (n < max) {
+    int r = gd_udpm_recv(t->udpm, t->k, &channel, &p, &len);
+    if (r < 0) break;
+    n++;
+    if (r == 1) dispatch(t, channel, p, len);
+  }
+  return n;
+}
+
+/* Waits up to timeout_s and handles at most max datagrams: how many datagrams and
+ * messages came, or -1 on a signal. */
+static int poll_once(gd_transport* t, double timeout_s, int max) {
   /* frames the CAN layer has buffered do not make its descriptor readable */
-  if (t->can && gd_cantransport_handle(t) > 0) return 1;
-  int lfd = lcm_get_fileno(t->lcm), cfd = gd_cantransport_fd(t);
+  int canned = t->can ? gd_cantransport_handle(t) : 0;
+  if (canned > 0) timeout_s = 0;
+  int lfd = t->udpm->rx, cfd = gd_cantransport_fd(t);
   if (timeout_s < 0) timeout_s = 0;
   struct timeval tv = {(time_t)timeout_s,
                        (suseconds_t)((timeout_s - (double)(time_t)timeout_s) * 1e6)};
@@ -99,47 +170,65 @@ int gd_transport_wait(gd_transport* t, double timeout_s) {
     if (cfd > maxfd) maxfd = cfd;
   }
   int r = select(maxfd + 1, &fds, NULL, NULL, &tv);
-  if (r <= 0) return 0; /* timeout, or EINTR: the signal shows in the pipe next time */
+  if (r <= 0) return canned; /* timeout, or EINTR: the signal shows in the pipe next time */
   if (FD_ISSET(t->sigfd, &fds) && gd_signal_pending(t->sigfd)) {
     t->interrupted = 1;
     return -1;
   }
-  int handled = 0;
-  if (FD_ISSET(lfd, &fds)) {
-    lcm_handle(t->lcm);
-    handled = 1;
-  }
-  if (cfd >= 0 && FD_ISSET(cfd, &fds) && gd_cantransport_handle(t) > 0) handled = 1;
-  return handled;
+  int n = canned;
+  if (FD_ISSET(lfd, &fds)) n += read_datagrams(t, max);
+  if (cfd >= 0 && FD_ISSET(cfd, &fds)) n += gd_cantransport_handle(t);
+  return n;
+}
+
+int gd_transport_wait(gd_transport* t, double timeout_s) {
+  int n = poll_once(t, timeout_s, GD_TRANSPORT_BATCH);
+  return n < 0 ? -1 : n > 0;
 }
 
 int gd_transport_drain(gd_transport* t) {
   int n = 0, r;
-  while ((r = gd_transport_wait(t, 0)) > 0) n++;
+  while (n < GD_TRANSPORT_DRAIN && (r = poll_once(t, 0, GD_TRANSPORT_DRAIN - n)) > 0) n += r;
   return r < 0 ? -1 : n;
 }
+
+/* One encoded message on LCM. */
+static void send_lcm(gd_transport* t, int ch, int64_t utime, const void* buf, int n) {
+  if (n < 0) { /* cannot happen for these fixed-size types; counted if it does */
+    t->k->udpm_tx_errors++;
+    return;
+  }
+  (void)utime;
+  gd_udpm_send(t->udpm, t->k, gd_channel_names[ch], buf, (size_t)n);
+}
+
+#define GD_ENCODE_SEND(type, ch, m)                                                    \
+  do {                                                                                 \
+    unsigned char buf[GD_UDPM_MAX_PAYLOAD];                                            \
+    send_lcm(t, ch, (m)->utime, buf, grindmsg_##type##_encode(buf, 0, sizeof buf, m));   \
+  } while (0)
 
 void gd_send_axis(gd_transport* t, grindmsg_axis_state_t* m) {
   m->utime = gd_utime();
   if (t->can) gd_cantransport_send(t, GD_CANMSG_AXIS, m);
-  else grindmsg_axis_state_t_publish(t->lcm, CH_AXIS, m);
+  else GD_ENCODE_SEND(axis_state_t, GD_CH_AXIS, m);
 }
 
 void gd_send_force(gd_transport* t, grindmsg_process_force_t* m) {
   m->utime = gd_utime();
   if (t->can) gd_cantransport_send(t, GD_CANMSG_FORCE, m);
-  else grindmsg_process_force_t_publish(t->lcm, CH_FORCE, m);
+  else GD_ENCODE_SEND(process_force_t, GD_CH_FORCE, m);
 }
 
 void gd_send_control(gd_transport* t, grindmsg_run_control_t* m) {
   m->utime = gd_utime();
   if (t->can) gd_cantransport_send(t, GD_CANMSG_CONTROL, m);
-  else grindmsg_run_control_t_publish(t->lcm, CH_CONTROL, m);
+  else GD_ENCODE_SEND(run_control_t, GD_CH_CONTROL, m);
 }
 
 void gd_send_surface(gd_transport* t, grindmsg_surface_snapshot_t* m) {
   m->utime = gd_utime();
-  grindmsg_surface_snapshot_t_publish(t->lcm, CH_SURFACE, m);
+  GD_ENCODE_SEND(surface_snapshot_t, GD_CH_SURFACE, m);
 }
 
 void gd_send_status(gd_transport* t, const char* name, int state, int64_t step,
@@ -163,5 +252,5 @@ void gd_send_status(gd_transport* t, const char* name, int state, int64_t step,
   st.lost = k->lost;
   st.process_warnings = k->process_warnings;
   strncpy((char*)st.message, message ? message : "", sizeof st.message - 1);
-  grindmsg_daemon_status_t_publish(t->lcm, CH_STATUS, &st);
+  GD_ENCODE_SEND(daemon_status_t, GD_CH_STATUS, &st);
 }

@@ -4,6 +4,13 @@
  *
  * decode: every message type's decoder on random, truncated and corrupted buffers never
  *         crashes and accepts only buffers of exactly the encoded size.
+ * udpm_parse: LCM's small-message datagram ("LC02", sequence number, NUL-terminated
+ *         channel, payload) taken apart as the format says; issue 12's crafted fragment
+ *         and every other malformed datagram refused for its reason (gd_udpm.h).
+ * udpm_fuzz: random and mutated datagrams never make the parser read outside them, and
+ *         what it accepts is a channel of 1..63 printable bytes ending in its NUL.
+ * udpm_url: liblcm's udpm URLs read as liblcm reads them; other providers, unknown
+ *         options and bad values refused with a message naming them.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -12,6 +19,7 @@
 #include <string.h>
 
 #include "gd_common.h"
+#include "gd_udpm.h"
 #include "grindmsg_axis_state_t.h"
 #include "grindmsg_daemon_status_t.h"
 #include "grindmsg_process_force_t.h"
@@ -75,9 +83,169 @@ static void test_decode(void) {
   }
 }
 
+/* ---- LCM's small-message datagrams ------------------------------------------------- */
+
+/* A datagram as the format writes it: magic, sequence number (big-endian), then the
+ * channel's chlen bytes (its NUL included if the caller put it there), then the payload. */
+static size_t datagram(unsigned char* d, uint32_t magic, const char* ch, size_t chlen,
+                       const unsigned char* payload, size_t n) {
+  unsigned char hdr[8] = {(unsigned char)(magic >> 24), (unsigned char)(magic >> 16),
+                          (unsigned char)(magic >> 8), (unsigned char)magic, 0, 0, 1, 2};
+  memcpy(d, hdr, 8);
+  memcpy(d + 8, ch, chlen);
+  memcpy(d + 8 + chlen, payload, n);
+  return 8 + chlen + n;
+}
+
+static int parse(const unsigned char* d, size_t n, int cut) {
+  const char* ch = NULL;
+  const unsigned char* p = NULL;
+  size_t len = 0;
+  return gd_udpm_parse(d, n, cut, &ch, &p, &len);
+}
+
+static void test_udpm_parse(void) {
+  static unsigned char d[8192], payload[4096];
+  for (size_t i = 0; i < sizeof payload; i++) payload[i] = (unsigned char)(i * 7 + 1);
+  /* a well-formed one: the channel and the payload where the format puts them */
+  size_t n = datagram(d, 0x4c433032u, "GRIND_AXIS_STATE", 17, payload, 201);
+  const char* ch = NULL;
+  const unsigned char* p = NULL;
+  size_t len = 0;
+  CHECK(gd_udpm_parse(d, n, 0, &ch, &p, &len) == GD_UDPM_OK);
+  CHECK(ch && !strcmp(ch, "GRIND_AXIS_STATE") && ch == (const char*)d + 8);
+  CHECK(p == d + 8 + 17 && len == 201 && !memcmp(p, payload, 201));
+  n = datagram(d, 0x4c433032u, "C", 2, payload, 0); /* an empty payload is the format's */
+  CHECK(gd_udpm_parse(d, n, 0, &ch, &p, &len) == GD_UDPM_OK && len == 0 && !strcmp(ch, "C"));
+  /* issue 12's datagram: 20-byte LC03 header (size 1000, offset 0xFFFFFF00, fragment 0
+   * of 2), the channel, 400 bytes: 437 bytes on GRIND_AXIS_STATE */
+  unsigned char frag[20] = {'L', 'C', '0', '3', 0, 0, 0, 7, 0, 0, 0x03, 0xE8,
+                            0xFF, 0xFF, 0xFF, 0x00, 0, 0, 0, 2};
+  memcpy(d, frag, 20);
+  memcpy(d + 20, "GRIND_AXIS_STATE", 17);
+  memcpy(d + 37, payload, 400);
+  CHECK(parse(d, 437, 0) == GD_REFUSED_FRAGMENT);
+  n = datagram(d, 0x4c433033u, "GRIND_STATUS", 13, payload, 100); /* any LC03 */
+  CHECK(parse(d, n, 0) == GD_REFUSED_FRAGMENT);
+  /* other magics: LCM's older and future ones, the log's sync word, zeros */
+  const uint32_t magics[] = {0x4c433031u, 0x4c433034u, 0x6c633032u, 0xEDA1DA01u, 0};
+  for (int i = 0; i < 5; i++) {
+    n = datagram(d, magics[i], "GRIND_STATUS", 13, payload, 100);
+    CHECK(parse(d, n, 0) == GD_REFUSED_BAD_MAGIC);
+  }
+  /* cut short inside the header: truncated, whatever the bytes */
+  n = datagram(d, 0x4c433032u, "GRIND_STATUS", 13, payload, 100);
+  for (size_t k = 0; k < 8; k++) CHECK(parse(d, k, 0) == GD_REFUSED_TRUNCATED);
+  CHECK(parse(d, 8, 0) == GD_REFUSED_NO_TERMINATOR); /* the header and nothing more */
+  /* no NUL: at the datagram's end, or within the 64 bytes a channel may take */
+  n = datagram(d, 0x4c433032u, "GRIND_STATUS", 12, payload, 0);
+  CHECK(parse(d, n, 0) == GD_REFUSED_NO_TERMINATOR);
+  char ch64[65];
+  memset(ch64, 'A', 64);
+  ch64[64] = 0;
+  n = datagram(d, 0x4c433032u, ch64, 65, payload, 10); /* a 64-byte channel + NUL */
+  CHECK(parse(d, n, 0) == GD_REFUSED_NO_TERMINATOR);
+  n = datagram(d, 0x4c433032u, ch64 + 1, 64, payload, 10); /* 63 + NUL: LCM's longest */
+  CHECK(gd_udpm_parse(d, n, 0, &ch, &p, &len) == GD_UDPM_OK && strlen(ch) == 63 && len == 10);
+  /* not a channel's name */
+  n = datagram(d, 0x4c433032u, "", 1, payload, 50);
+  CHECK(parse(d, n, 0) == GD_REFUSED_BAD_CHANNEL);
+  const char* bad[] = {"GRI\x01D", "GRIND\x7f", "GRIND\xff_STATUS", "\n"};
+  for (int i = 0; i < 4; i++) {
+    n = datagram(d, 0x4c433032u, bad[i], strlen(bad[i]) + 1, payload, 50);
+    CHECK(parse(d, n, 0) == GD_REFUSED_BAD_CHANNEL);
+  }
+  /* oversize: longer than GD_UDPM_MAX_DATAGRAM, or cut by the kernel (MSG_TRUNC) */
+  n = datagram(d, 0x4c433032u, "GRIND_SURFACE", 14, payload, GD_UDPM_MAX_PAYLOAD);
+  CHECK(n == 8 + 14 + 4096 && parse(d, n, 0) == GD_UDPM_OK);
+  CHECK(parse(d, GD_UDPM_MAX_DATAGRAM + 1, 0) == GD_REFUSED_OVERSIZE);
+  CHECK(parse(d, 100, 1) == GD_REFUSED_OVERSIZE);
+}
+
+static void test_udpm_fuzz(void) {
+  static unsigned char good[512];
+  srand(4242);
+  size_t ngood = datagram(good, 0x4c433032u, "GRIND_PROCESS_FORCE", 20, good, 0);
+  for (int i = 0; i < 8; i++) good[ngood++] = (unsigned char)i;
+  int ok = 0;
+  for (int it = 0; it < 200000; it++) {
+    size_t n = (size_t)(rand() % 300);
+    /* exactly n bytes of heap: reading past them is what a sanitizer build would catch */
+    unsigned char* d = malloc(n ? n : 1);
+    if (it % 2) {
+      for (size_t j = 0; j < n; j++) d[j] = (unsigned char)rand();
+      if (n >= 4 && rand() % 2) memcpy(d, "LC02", 4);
+    } else {
+      if (n > ngood) n = ngood;
+      memcpy(d, good, n);
+      for (int k = rand() % 4; k > 0 && n; k--) d[rand() % n] = (unsigned char)rand();
+    }
+    const char* ch = NULL;
+    const unsigned char* p = NULL;
+    size_t len = 0;
+    int r = gd_udpm_parse(d, n, 0, &ch, &p, &len);
+    CHECK(r == GD_UDPM_OK || (r >= 0 && r < GD_REFUSED_N));
+    if (r == GD_UDPM_OK) {
+      ok++;
+      size_t clen = strlen(ch); /* must stop at a NUL inside d */
+      CHECK((const unsigned char*)ch == d + 8 && clen >= 1 && clen <= 63);
+      CHECK(p == d + 8 + clen + 1 && p + len == d + n && !memcmp(d, "LC02", 4));
+      for (size_t j = 0; j < clen; j++) CHECK(ch[j] >= 0x20 && ch[j] <= 0x7e);
+    }
+    free(d);
+  }
+  CHECK(ok > 1000); /* the mutations of the good one are often still good */
+}
+
+static void test_udpm_url(void) {
+  gd_udpm_url u;
+  char err[300];
+  CHECK(gd_udpm_parse_url("udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304", &u, err,
+                          sizeof err) == 0);
+  CHECK(u.group.s_addr == htonl(0xEFFF4C43u) && u.port == 7667 && u.ttl == 0 &&
+        u.recv_buf_size == 4194304);
+  CHECK(gd_udpm_parse_url("udpm://239.1.2.3:9000?ttl=1", &u, err, sizeof err) == 0);
+  CHECK(u.group.s_addr == htonl(0xEF010203u) && u.port == 9000 && u.ttl == 1 &&
+        u.recv_buf_size == 0);
+  CHECK(gd_udpm_parse_url("udpm://", &u, err, sizeof err) == 0); /* liblcm's defaults */
+  CHECK(u.group.s_addr == htonl(0xEFFF4C43u) && u.port == 7667 && u.ttl == 0);
+  CHECK(gd_udpm_parse_url("udpm://239.255.76.67:7667?ttl=0?recv_buf_size=0x1000", &u, err,
+                          sizeof err) == 0 && u.recv_buf_size == 4096); /* liblcm: ? or & */
+  unsetenv("LCM_DEFAULT_URL");
+  CHECK(gd_udpm_parse_url("", &u, err, sizeof err) == 0 && u.port == 7667);
+  setenv("LCM_DEFAULT_URL", "udpm://239.9.9.9:7000?ttl=0", 1);
+  CHECK(gd_udpm_parse_url(NULL, &u, err, sizeof err) == 0 && u.port == 7000 &&
+        u.group.s_addr == htonl(0xEF090909u));
+  unsetenv("LCM_DEFAULT_URL");
+  struct { const char* url; const char* says; } bad[] = {
+      {"memq://", "UDP multicast only"},
+      {"file:///tmp/x.lcmlog?speed=1", "not file://"},
+      {"239.255.76.67:7667", "expected udpm://"},
+      {"udpm://10.0.0.1:7667", "not an IPv4 multicast address"},
+      {"udpm://239.255.76:7667", "not an IPv4 multicast address"},
+      {"udpm://239.255.76.67:0", "port 0"},
+      {"udpm://239.255.76.67:70000", "port 70000"},
+      {"udpm://239.255.76.67:76x", "port 76x"},
+      {"udpm://239.255.76.67:7667?ttl=256", "ttl=256"},
+      {"udpm://239.255.76.67:7667?ttl=", "ttl="},
+      {"udpm://239.255.76.67:7667?tll=0", "unknown option tll"},
+      {"udpm://239.255.76.67:7667?recv_buf_size=-1", "recv_buf_size=-1"},
+  };
+  for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+    err[0] = 0;
+    int rc = gd_udpm_parse_url(bad[i].url, &u, err, sizeof err);
+    CHECK(rc == GRIND_EINVAL && strstr(err, bad[i].says) && strstr(err, bad[i].url));
+    if (rc != GRIND_EINVAL || !strstr(err, bad[i].says))
+      fprintf(stderr, "  %s -> %d \"%s\"\n", bad[i].url, rc, err);
+  }
+}
+
 int main(int argc, char** argv) {
   const char* which = argc > 1 ? argv[1] : "all";
   if (!strcmp(which, "decode") || !strcmp(which, "all")) test_decode();
+  if (!strcmp(which, "udpm_parse") || !strcmp(which, "all")) test_udpm_parse();
+  if (!strcmp(which, "udpm_fuzz") || !strcmp(which, "all")) test_udpm_fuzz();
+  if (!strcmp(which, "udpm_url") || !strcmp(which, "all")) test_udpm_url();
   if (failures) fprintf(stderr, "%d check(s) failed\n", failures);
   return failures ? 1 : 0;
 }
