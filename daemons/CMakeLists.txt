@@ -2,17 +2,19 @@
 # Linked statically to libgrind so that the installed daemons need no library path.
 #   common/            what both use: plumbing (gd_common), the transport (gd_transport:
 #                      LCM's wire on the daemons' own sockets (gd_udpm), or the per-step
-#                      messages on CAN as the frames of gd_canmsg), the messages packed and
-#                      checked (gd_wire)
+#                      messages on CAN as the frames of gd_canmsg), the daemons' own event
+#                      logs (gd_log: a writer thread), the messages packed and checked (gd_wire)
 #   grind-dynamicsd/   the setpoint source, structure and effects (modules: dynd.h)
 #   grind-processd/    the z-buffer and force model (modules: procd.h)
 #   can/               the CAN layer (gd_can.h) and grind-canbus: added by the top level
+find_package(Threads REQUIRED)
 add_library(grind_daemon_common STATIC common/gd_common.c common/gd_transport_lcm.c
-                                       common/gd_udpm.c
+                                       common/gd_udpm.c common/gd_log.c
                                        common/gd_transport_can.c common/gd_canmsg.c
                                        common/gd_wire.c)
 target_include_directories(grind_daemon_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
-target_link_libraries(grind_daemon_common PUBLIC grind::grind_static grind_lcmtypes grind_can)
+target_link_libraries(grind_daemon_common PUBLIC grind::grind_static grind_lcmtypes grind_can
+                                                 Threads::Threads)
 target_compile_options(grind_daemon_common PRIVATE -Werror)
 if(SYSTEMD_FOUND)
   target_compile_definitions(grind_daemon_common PRIVATE GD_HAVE_SYSTEMD)

@@ -172,6 +172,18 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
             (long long)k->udpm_kernel_dropped, (long long)k->udpm_recv_errors,
             (long long)k->udpm_tx_errors, k->udpm_rcvbuf);
   }
+  if (k->log) {
+    fprintf(f, ",\n  \"log\": {\"events\": %lld, \"written\": %lld, \"failed\": %lld, "
+               "\"waits\": %lld, \"wait_max_us\": %.1f, \"error\": ",
+            (long long)k->log_events, (long long)k->log_written, (long long)k->log_failed,
+            (long long)k->log_waits, 1e-3 * (double)k->log_wait_max_ns);
+    json_string(f, k->log_error);
+    fprintf(f, ", \"channels\": {");
+    for (int i = 0; i < GD_CHANNELS; i++)
+      fprintf(f, "%s\"%s\": %lld", i ? ", " : "", gd_channel_names[i],
+              (long long)k->log_channel[i]);
+    fprintf(f, "}}");
+  }
   fprintf(f, "%s%s\n}\n", extra && *extra ? ",\n" : "", extra ? extra : "");
   int bad = ferror(f);
   if (fclose(f) != 0 || bad) return GRIND_EIO;

@@ -79,6 +79,13 @@ typedef struct gd_counters {
   int64_t udpm_datagrams, udpm_delivered, udpm_ignored, udpm_refused[GD_REFUSED_N];
   int64_t udpm_kernel_dropped, udpm_recv_errors, udpm_tx_errors;
   int udpm_rcvbuf;
+  /* The daemon's own event log (gd_log.h, --log FILE; reported when log is set): events
+   * handed to it (per channel too), written and flushed, not written (a write failed: the
+   * first error's text), waits for room in its buffer and the longest, in ns. */
+  int log;
+  int64_t log_events, log_written, log_failed, log_waits, log_wait_max_ns;
+  int64_t log_channel[GD_CHANNELS];
+  char log_error[160];
 } gd_counters;
 
 /* Writes the status as JSON to path (atomically: path.tmp then rename); extra is a JSON

@@ -6,7 +6,8 @@
  * decodes, and refuses (and counts in rx_bad_decode, and by reason) every datagram or
  * frame that is not part of exactly one well-formed message of its channel's type, so
  * that a handler only ever sees a decoded message (whose values it still checks:
- * gd_wire.h), whichever way it came.
+ * gd_wire.h), whichever way it came.  With gd_transport_log the daemon keeps its own
+ * LCM event log of every message it sends on LCM (gd_log.h).
  *
  * Over CAN the axis states, the forces and the run controls (STOP, RESUME: they must stay
  * in order with the axis states) travel as the frames of gd_canmsg.h; the status
@@ -31,6 +32,7 @@
 
 struct gd_cantransport;
 struct gd_udpm;
+struct gd_log;
 
 /* What a daemon wants to hear; a NULL handler: the channel is not subscribed. */
 typedef struct gd_handlers {
@@ -43,6 +45,7 @@ typedef struct gd_handlers {
 
 typedef struct gd_transport {
   struct gd_udpm* udpm;         /* LCM's wire, the daemon's own sockets */
+  struct gd_log* log;           /* the daemon's event log (NULL: none) */
   struct gd_cantransport* can;  /* the per-step messages on CAN (NULL: all on LCM) */
   int sigfd;                    /* the self-pipe of gd_signals_install */
   int interrupted;              /* a SIGINT or SIGTERM arrived */
@@ -58,6 +61,12 @@ int gd_transport_open(gd_transport* t, const char* url, const char* spec, int si
  * transport opened with handlers called with user; 0 or GRIND_EIO with a message. */
 int gd_transport_start(gd_transport* t, const char* url, const char* spec, gd_counters* k,
                        const gd_handlers* h, void* user, char* err, size_t errsz);
+/* From now on every message sent on LCM is also written to the LCM event log at path
+ * (gd_log.h); 0 or GRIND_EIO with a message. */
+int gd_transport_log(gd_transport* t, const char* path, char* err, size_t errsz);
+/* Closes the log (what is left written and flushed; k->log_* final): 0, or GRIND_EIO when
+ * an event was not written.  Sends after it are not logged.  No log: 0. */
+int gd_transport_log_close(gd_transport* t);
 void gd_transport_close(gd_transport* t);
 /* Waits up to timeout_s for a datagram, a frame or a signal and handles what is waiting
  * (at most GD_TRANSPORT_BATCH datagrams: a flood cannot hold a daemon here): 1 something

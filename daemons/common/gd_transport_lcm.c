@@ -19,6 +19,7 @@
 #include <unistd.h>
 
 #include "gd_canmsg.h"
+#include "gd_log.h"
 #include "gd_transport.h"
 #include "gd_udpm.h"
 
@@ -126,7 +127,20 @@ int gd_transport_start(gd_transport* t, const char* url, const char* spec, gd_co
   return rc;
 }
 
+int gd_transport_log(gd_transport* t, const char* path, char* err, size_t errsz) {
+  if (t->log) gd_transport_log_close(t);
+  t->log = gd_log_open(path, GD_LOG_RING_BYTES, t->k, err, errsz);
+  return t->log ? 0 : GRIND_EIO;
+}
+
+int gd_transport_log_close(gd_transport* t) {
+  int rc = gd_log_close(t->log);
+  t->log = NULL;
+  return rc;
+}
+
 void gd_transport_close(gd_transport* t) {
+  gd_transport_log_close(t);
   if (t->udpm) {
     gd_udpm_close(t->udpm);
     free(t->udpm);
@@ -192,14 +206,14 @@ int gd_transport_drain(gd_transport* t) {
   return r < 0 ? -1 : n;
 }
 
-/* One encoded message on LCM. */
+/* One encoded message on LCM, and into the log. */
 static void send_lcm(gd_transport* t, int ch, int64_t utime, const void* buf, int n) {
   if (n < 0) { /* cannot happen for these fixed-size types; counted if it does */
     t->k->udpm_tx_errors++;
     return;
   }
-  (void)utime;
   gd_udpm_send(t->udpm, t->k, gd_channel_names[ch], buf, (size_t)n);
+  if (t->log) gd_log_event(t->log, utime, ch, buf, (size_t)n);
 }
 
 #define GD_ENCODE_SEND(type, ch, m)                                                    \

@@ -28,6 +28,7 @@
 
 typedef struct options {
   const char *conf_path, *url, *record, *status_out, *mode;
+  const char* log;              /* --log FILE: the LCM event log of what it sends, or NULL */
   double status_hz, retransmit_ms, peer_timeout_s, wait_peer_s, period_us, await_s;
   int hold_max;
   const char* cnc;              /* --cnc URL: the setpoints from a CNC over CAN, or NULL */

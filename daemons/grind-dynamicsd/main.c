@@ -32,6 +32,8 @@ static void usage(FILE* f) {
           "  -X, --transport T        the per-step messages: " GD_TRANSPORT_HELP "\n"
           "  -o, --record FILE        per-step records, GRIND_REC_NCOLS float64 a row\n"
           "  -S, --status-out FILE    final status report, JSON\n"
+          "  -L, --log FILE           an LCM event log of every message it sends on LCM\n"
+          "                           (lcm-logplayer, lcm.EventLog; written by a thread)\n"
           "  -r, --status-hz HZ       status/heartbeat rate (default 10)\n"
           "  -t, --retransmit-ms MS   re-send a step's axis state after MS (default 50)\n"
           "  -T, --peer-timeout-s S   no answer for S seconds: peer dead, safe stop (default 5)\n"
@@ -60,7 +62,7 @@ static void usage(FILE* f) {
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", 10, 50, 5, 10, 1000, 0, 5,
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 50, 5, 10, 1000, 0, 5,
                  NULL, NULL, NULL, {0, 0, 0}, 60, 500, "lcm"};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
@@ -72,10 +74,10 @@ static int parse_options(int argc, char** argv, options* o) {
       {"await-resume-s", required_argument, 0, 'A'}, {"cnc", required_argument, 0, 'C'},
       {"cnc-home-mm", required_argument, 0, 1001}, {"cnc-wait-s", required_argument, 0, 1002},
       {"cnc-timeout-ms", required_argument, 0, 1003}, {"cnc-log", required_argument, 0, 1004},
-      {"transport", required_argument, 0, 'X'},
+      {"transport", required_argument, 0, 'X'},  {"log", required_argument, 0, 'L'},
       {0, 0, 0, 0}};
   int c;
-  while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:C:X:h", opts, NULL)) != -1) {
+  while ((c = getopt_long(argc, argv, "c:u:o:S:r:t:T:w:m:p:H:A:C:X:L:h", opts, NULL)) != -1) {
     switch (c) {
       case 'c': o->conf_path = optarg; break;
       case 'u': o->url = optarg; break;
@@ -95,6 +97,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 1003: o->cnc_timeout_ms = atof(optarg); break;
       case 1004: o->cnc_log = optarg; break;
       case 'X': o->transport = optarg; break;
+      case 'L': o->log = optarg; break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -230,6 +233,12 @@ static int finish(dynd* d, int rc, gd_rt* rt) {
     if (rc == 0) rc = 1;
   }
   gd_send_status(&d->t, NAME, d->state_code, d->step - 1, d->message);
+  if (gd_transport_log_close(&d->t) < 0) { /* the last event sent: the counts are final */
+    fprintf(stderr, NAME ": error: the log %s is incomplete: %lld of %lld events not "
+            "written (%s)\n", d->opt.log, (long long)d->k.log_failed,
+            (long long)d->k.log_events, d->k.log_error);
+    if (rc == 0) rc = 1;
+  }
   char rt_json[700] = "";
   if (d->rt) gd_rt_json(rt, rt_json, sizeof rt_json); /* sorts: after the STOP went out */
   if (d->opt.status_out) {
@@ -274,7 +283,8 @@ int main(int argc, char** argv) {
   d.resume_req = -1;
   d.rt = !strcmp(d.opt.mode, "realtime");
   if (gd_transport_start(&d.t, d.opt.url, d.opt.transport, &d.k, &dyn_handlers, &d, err,
-                         sizeof err) < 0) {
+                         sizeof err) < 0 ||
+      (d.opt.log && gd_transport_log(&d.t, d.opt.log, err, sizeof err) < 0)) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }

@@ -30,6 +30,8 @@ static void usage(FILE* f) {
           "  -X, --transport T       the per-step messages: " GD_TRANSPORT_HELP "\n"
           "  -s, --surface-out FILE  final z-buffer heights, nx*ny float64 (at exit)\n"
           "  -S, --status-out FILE   final status report, JSON (at exit)\n"
+          "  -L, --log FILE          an LCM event log of every message it sends on LCM\n"
+          "                          (lcm-logplayer, lcm.EventLog; written by a thread)\n"
           "  -r, --status-hz HZ      status/heartbeat rate on GRIND_STATUS (default 10)\n"
           "  -m, --mode MODE         lockstep (default) or realtime\n"
           "  -p, --period-us N       real-time period (default 1000)\n"
@@ -45,7 +47,8 @@ static void usage(FILE* f) {
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 1000, 5, 2, 0, "lcm"};
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, NULL, 10, 1000, 5, 2, 0,
+                 "lcm"};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},      {"lcm-url", required_argument, 0, 'u'},
       {"surface-out", required_argument, 0, 's'}, {"status-out", required_argument, 0, 'S'},
@@ -53,9 +56,10 @@ static int parse_options(int argc, char** argv, options* o) {
       {"mode", required_argument, 0, 'm'},        {"period-us", required_argument, 0, 'p'},
       {"hold-periods", required_argument, 0, 'H'}, {"checkpoint-dir", required_argument, 0, 'k'},
       {"keep-checkpoints", required_argument, 0, 'K'}, {"resume", no_argument, 0, 'R'},
-      {"transport", required_argument, 0, 'X'}, {0, 0, 0, 0}};
+      {"transport", required_argument, 0, 'X'}, {"log", required_argument, 0, 'L'},
+      {0, 0, 0, 0}};
   int c;
-  while ((c = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:RX:h", opts, NULL)) != -1) {
+  while ((c = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:RX:L:h", opts, NULL)) != -1) {
     switch (c) {
       case 'c': o->conf_path = optarg; break;
       case 'u': o->url = optarg; break;
@@ -69,6 +73,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 'K': o->keep = atoi(optarg); break;
       case 'R': o->resume = 1; break;
       case 'X': o->transport = optarg; break;
+      case 'L': o->log = optarg; break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -174,6 +179,12 @@ static int finish(procd* d, int interrupted, const char* rt_json) {
   }
   d->k.process_warnings = d->state->warnings[0] + d->state->warnings[1];
   gd_send_status(&d->t, NAME, d->state_code, d->next_step - 1, d->message);
+  if (gd_transport_log_close(&d->t) < 0) { /* the last event sent: the counts are final */
+    fprintf(stderr, NAME ": error: the log %s is incomplete: %lld of %lld events not "
+            "written (%s)\n", d->opt.log, (long long)d->k.log_failed,
+            (long long)d->k.log_events, d->k.log_error);
+    rc = 1;
+  }
   if (!d->opt.status_out) return rc;
   const ckpts* c = &d->ck;
   const rt_state* r = &d->r;
@@ -222,7 +233,8 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (gd_transport_start(&d.t, d.opt.url, d.opt.transport, &d.k, &proc_handlers, &d, err,
-                         sizeof err) < 0) {
+                         sizeof err) < 0 ||
+      (d.opt.log && gd_transport_log(&d.t, d.opt.log, err, sizeof err) < 0)) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }

@@ -26,6 +26,7 @@
 
 typedef struct options {
   const char *conf_path, *url, *surface_out, *status_out, *mode, *ckpt_dir;
+  const char* log;              /* --log FILE: the LCM event log of what it sends, or NULL */
   double status_hz, period_us;
   int hold_max, keep, resume;
   const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */

@@ -11,6 +11,11 @@
  *         what it accepts is a channel of 1..63 printable bytes ending in its NUL.
  * udpm_url: liblcm's udpm URLs read as liblcm reads them; other providers, unknown
  *         options and bad values refused with a message naming them.
+ * log:    a daemon's event log (gd_log.h) read back with liblcm's reader: every event,
+ *         in order, numbered 0.., with its time, channel and bytes; with a buffer far
+ *         smaller than what is logged (the sender waits, nothing is dropped); and on a
+ *         full disk (/dev/full: every event counted as not written, the cause named, the
+ *         sender never stuck).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -18,7 +23,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <lcm/eventlog.h>
+#include <unistd.h>
+
 #include "gd_common.h"
+#include "gd_log.h"
 #include "gd_udpm.h"
 #include "grindmsg_axis_state_t.h"
 #include "grindmsg_daemon_status_t.h"
@@ -240,12 +249,87 @@ static void test_udpm_url(void) {
   }
 }
 
+/* ---- the daemons' event log ------------------------------------------------------- */
+
+/* Event i's payload: its length and bytes from i alone. */
+static size_t event_bytes(int i, unsigned char* b) {
+  size_t n = (size_t)((i * 2654435761u) % 2100u) + 1;
+  for (size_t j = 0; j < n; j++) b[j] = (unsigned char)(i + 31 * j);
+  return n;
+}
+
+/* Logs n events through a ring of ring bytes, reads the file back: the checks. */
+static void log_roundtrip(int n, size_t ring, gd_counters* k) {
+  char path[] = "/tmp/test_daemons_log_XXXXXX";
+  int fd = mkstemp(path);
+  CHECK(fd >= 0);
+  close(fd);
+  char err[300] = "";
+  memset(k, 0, sizeof *k);
+  gd_log* L = gd_log_open(path, ring, k, err, sizeof err);
+  CHECK(L != NULL && k->log == 1);
+  if (!L) {
+    fprintf(stderr, "  %s\n", err);
+    return;
+  }
+  static unsigned char b[4096];
+  for (int i = 0; i < n; i++) {
+    size_t m = event_bytes(i, b);
+    gd_log_event(L, 1000000 + i, i % GD_CHANNELS, b, m);
+  }
+  CHECK(gd_log_close(L) == 0);
+  CHECK(k->log_events == n && k->log_written == n && k->log_failed == 0 && !k->log_error[0]);
+  int64_t per[GD_CHANNELS] = {0};
+  for (int i = 0; i < n; i++) per[i % GD_CHANNELS]++;
+  for (int c = 0; c < GD_CHANNELS; c++) CHECK(k->log_channel[c] == per[c]);
+  lcm_eventlog_t* r = lcm_eventlog_create(path, "r");
+  CHECK(r != NULL);
+  int got = 0, bad = 0;
+  lcm_eventlog_event_t* e;
+  while (r && (e = lcm_eventlog_read_next_event(r)) != NULL) {
+    size_t m = event_bytes(got, b);
+    bad += e->eventnum != got || e->timestamp != 1000000 + got ||
+           strcmp(e->channel, gd_channel_names[got % GD_CHANNELS]) != 0 ||
+           e->datalen != (int32_t)m || memcmp(e->data, b, m) != 0;
+    lcm_eventlog_free_event(e);
+    got++;
+  }
+  if (r) lcm_eventlog_destroy(r);
+  CHECK(got == n && bad == 0);
+  unlink(path);
+}
+
+static void test_log(void) {
+  gd_counters k;
+  log_roundtrip(5000, GD_LOG_RING_BYTES, &k);
+  CHECK(k.log_waits == 0); /* 5,000 events of ~1 kB fit the daemons' buffer */
+  /* 60,000 events (~63 MB) through a 64 KiB ring: the sender waits for the writer
+   * again and again, and still nothing is missing or out of order */
+  log_roundtrip(60000, 64 << 10, &k);
+  CHECK(k.log_waits > 0 && k.log_wait_max_ns > 0);
+  /* a full disk: every event counted as not written, the cause named; 20,000 events
+   * through a small ring must not block on a writer that cannot write */
+  char err[300] = "";
+  memset(&k, 0, sizeof k);
+  gd_log* L = gd_log_open("/dev/full", 64 << 10, &k, err, sizeof err);
+  CHECK(L != NULL);
+  static unsigned char b[4096];
+  for (int i = 0; L && i < 20000; i++) gd_log_event(L, i, GD_CH_AXIS, b, event_bytes(i, b));
+  CHECK(gd_log_close(L) == GRIND_EIO);
+  CHECK(k.log_events == 20000 && k.log_written == 0 && k.log_failed == 20000);
+  CHECK(strstr(k.log_error, "No space left on device") != NULL);
+  /* a path that cannot be created: refused at open, naming it */
+  CHECK(gd_log_open("/nonexistent/dir/x.lcmlog", 1 << 16, &k, err, sizeof err) == NULL);
+  CHECK(strstr(err, "/nonexistent/dir/x.lcmlog") && strstr(err, "No such file"));
+}
+
 int main(int argc, char** argv) {
   const char* which = argc > 1 ? argv[1] : "all";
   if (!strcmp(which, "decode") || !strcmp(which, "all")) test_decode();
   if (!strcmp(which, "udpm_parse") || !strcmp(which, "all")) test_udpm_parse();
   if (!strcmp(which, "udpm_fuzz") || !strcmp(which, "all")) test_udpm_fuzz();
   if (!strcmp(which, "udpm_url") || !strcmp(which, "all")) test_udpm_url();
+  if (!strcmp(which, "log") || !strcmp(which, "all")) test_log();
   if (failures) fprintf(stderr, "%d check(s) failed\n", failures);
   return failures ? 1 : 0;
 }
