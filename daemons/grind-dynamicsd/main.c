@@ -233,12 +233,12 @@ static int finish(dynd* d, int rc, gd_rt* rt) {
     if (rc == 0) rc = 1;
   }
   gd_send_status(&d->t, NAME, d->state_code, d->step - 1, d->message);
-  if (gd_transport_log_close(&d->t) < 0) { /* the last event sent: the counts are final */
-    fprintf(stderr, NAME ": error: the log %s is incomplete: %lld of %lld events not "
+  /* the last event sent: the counts are final; an incomplete log is said, and in the
+   * status, not in the exit status (the records are whole; ./grind cosim checks the log) */
+  if (gd_transport_log_close(&d->t) < 0)
+    fprintf(stderr, NAME ": warning: the log %s is incomplete: %lld of %lld events not "
             "written (%s)\n", d->opt.log, (long long)d->k.log_failed,
             (long long)d->k.log_events, d->k.log_error);
-    if (rc == 0) rc = 1;
-  }
   char rt_json[700] = "";
   if (d->rt) gd_rt_json(rt, rt_json, sizeof rt_json); /* sorts: after the STOP went out */
   if (d->opt.status_out) {

@@ -179,12 +179,13 @@ static int finish(procd* d, int interrupted, const char* rt_json) {
   }
   d->k.process_warnings = d->state->warnings[0] + d->state->warnings[1];
   gd_send_status(&d->t, NAME, d->state_code, d->next_step - 1, d->message);
-  if (gd_transport_log_close(&d->t) < 0) { /* the last event sent: the counts are final */
-    fprintf(stderr, NAME ": error: the log %s is incomplete: %lld of %lld events not "
+  /* the last event sent: the counts are final.  An incomplete log is said here and in
+   * the status (log.failed, log.error), not in the exit status: the run's own outputs
+   * (surface, status) are whole, and whoever reads the log checks it (./grind cosim) */
+  if (gd_transport_log_close(&d->t) < 0)
+    fprintf(stderr, NAME ": warning: the log %s is incomplete: %lld of %lld events not "
             "written (%s)\n", d->opt.log, (long long)d->k.log_failed,
             (long long)d->k.log_events, d->k.log_error);
-    rc = 1;
-  }
   if (!d->opt.status_out) return rc;
   const ckpts* c = &d->ck;
   const rt_state* r = &d->r;
