@@ -1,7 +1,8 @@
 """The LCM co-simulation (./grind cosim, daemons/): a lockstep run of grind-processd and
-grind-dynamicsd equals the offline simulator bit for bit, its lcm-logger log reads back
-with Python's lcm.EventLog with contiguous event numbers, and both daemons survive a
-stream of random, truncated and corrupted payloads on every channel, counting the drops.
+grind-dynamicsd equals the offline simulator bit for bit, its log (the daemons' own,
+merged) reads back with Python's lcm.EventLog with contiguous event numbers and holds
+every step, and both daemons survive a stream of random, truncated and corrupted payloads
+on every channel, counting the drops.
 
 Runs need root (a private network namespace per run: unshare --net, lo only) and the
 daemons built (GRIND_BUILD, else build/, else build-lcm/).  The reference simulation runs
@@ -76,9 +77,22 @@ SCRIPT = textwrap.dedent("""
     cfg = config.load([], over)
     offline = sim.run(cfg, progress=False)
     ref = offline.records[:, :16]
-    facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=120,
-                      fuzz=args["fuzz"], restart_in_stroke=args["restart_in_stroke"],
-                      restart_delay_s=args["restart_delay_s"])
+    import os, subprocess, time
+    # load: a busy loop on every core for the whole co-simulation (another job on the machine)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(os.cpu_count() if args["load"] else 0)]
+    t_load = time.monotonic()
+    try:
+        facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=240,
+                          fuzz=args["fuzz"], restart_in_stroke=args["restart_in_stroke"],
+                          restart_delay_s=args["restart_delay_s"])
+    finally:
+        alive = all(b.poll() is None for b in busy)
+        for b in busy:
+            b.kill()
+            b.wait()
+    loaded = {"busy_loops": len(busy), "alive_to_the_end": alive,
+              "seconds": time.monotonic() - t_load}
     got = facts["records"]
     same = got.shape == ref.shape and bool(np.array_equal(got.view(np.uint64), ref.view(np.uint64)))
     ndiff = int((got.view(np.uint64) != ref.view(np.uint64)).sum()) if got.shape == ref.shape else -1
@@ -101,7 +115,7 @@ SCRIPT = textwrap.dedent("""
                       "return_cut": bool(offline.records[back][:, 12:14].any()),
                       "return_steps": [p.return_steps for p in offline.passes],
                       "stroke_steps": [p.steps for p in offline.passes],
-                      "same_series": same_series}))
+                      "same_series": same_series, "log": facts["log"], "load": loaded}))
 """)
 
 
@@ -112,12 +126,12 @@ def _machine(tmp_path: Path, machine: str = MACHINE) -> Path:
 
 
 def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: str = MACHINE,
-         restart_delay_s: float = 0.15, **extra) -> dict:
+         restart_delay_s: float = 0.15, load: bool = False, **extra) -> dict:
     mfile = _machine(tmp_path, machine)
     over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
     arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
                       "fuzz": fuzz, "restart_in_stroke": restart_in_stroke,
-                      "restart_delay_s": restart_delay_s})
+                      "restart_delay_s": restart_delay_s, "load": load})
     return run_json_script([sys.executable, "-c", SCRIPT, arg], 280)
 
 
@@ -203,7 +217,7 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
         st = out["status"][name]
         assert st["state"] == "done", st
         assert st["rx_bad_decode"] == st["rx_bad_value"] == st["rx_bad_step"] == 0
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     # The log: Python's lcm.EventLog reads it; event numbers are contiguous from 0; it
     # holds every step's axis state and process force and both daemons' status.
@@ -236,22 +250,52 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
             names.add(raw.split(b"\0")[0].decode())
     log.close()
     assert nums == list(range(len(nums)))
-    # UDP multicast may drop a datagram on its way to the logger when the machine is busy
-    # (the daemons' own lockstep protocol re-sends, the logger cannot ask): the log must
-    # hold nothing but real steps and nearly all of them.  Idle, it has every one; with
-    # two real-time daemons of another run on the same two cores, up to 20 % went missing
-    # (docs/cosim.md, "The log under load"); 90 % is the bound for a machine doing this
-    # test alone.
+    # The daemons log what they send themselves (docs/cosim.md, "The log"): every step of
+    # the offline run (its record count, not the daemons' own) has its axis state and its
+    # force, nothing else is there, and so is every profile tile.
     every = set(range(out["steps"]))
-    assert force_steps <= every and axis_steps <= every
-    assert len(force_steps) >= 0.90 * len(every) and len(axis_steps) >= 0.90 * len(every), (
-        len(every) - len(force_steps), len(every) - len(axis_steps))
+    assert force_steps == every and axis_steps == every, (
+        len(every - force_steps), len(every - axis_steps))
     assert names == {"grind-processd", "grind-dynamicsd"}
     n_tiles = -(-profiles.shape[1] // 256) * profiles.shape[0]
-    # every tile in the log is right; as for the steps above, a datagram may miss the
-    # logger on a busy machine (a profile's tiles go out in one burst, so allow half)
-    assert tiles_bad == 0 and n_tiles // 2 <= tiles_ok <= n_tiles, (tiles_ok, tiles_bad, n_tiles)
+    assert tiles_bad == 0 and tiles_ok == n_tiles, (tiles_ok, tiles_bad, n_tiles)
     assert out["status"]["grind-processd"]["surface_snapshots_sent"] == profiles.shape[0]
+    assert out["log"]["complete"] and not out["log"]["problems"], out["log"]
+
+
+def test_the_log_is_complete_under_load(tmp_path):
+    # Issue 12: with one core busy lcm-logger lost 10 % of a lockstep run's axis states,
+    # silently.  Now the daemons log what they send themselves: with a busy loop on every
+    # core for the whole run, the log (read with Python's lcm.EventLog) holds an axis
+    # state and a force for every step of the offline run (its count, not the daemons'),
+    # each daemon's statuses as many as it sent, and the run says it is complete.
+    out = _run(tmp_path, load=True, **{"programme.passes": 3, "workpiece.length_mm": 60.0})
+    assert out["load"]["busy_loops"] >= 2 and out["load"]["alive_to_the_end"], out["load"]
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim under load"
+    sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
+    import lcm
+    from grindmsg import axis_state_t, daemon_status_t, process_force_t
+    axis, force, status, nums = set(), set(), {}, []
+    for ev in lcm.EventLog(str(tmp_path / "work" / "cosim.lcmlog"), "r"):
+        nums.append(ev.eventnum)
+        if ev.channel == "GRIND_AXIS_STATE":
+            axis.add(axis_state_t.decode(ev.data).step)
+        elif ev.channel == "GRIND_PROCESS_FORCE":
+            force.add(process_force_t.decode(ev.data).step)
+        elif ev.channel == "GRIND_STATUS":
+            m = daemon_status_t.decode(ev.data)
+            n = bytes(b & 0xFF for b in m.name).split(b"\0")[0].decode()
+            status[n] = status.get(n, 0) + 1
+    every = set(range(out["steps"]))
+    assert axis == every and force == every, (len(every - axis), len(every - force))
+    assert nums == list(range(len(nums)))
+    for name in ("grind-processd", "grind-dynamicsd"):
+        lg = out["status"][name]["log"]
+        assert lg["failed"] == 0 and lg["written"] == lg["events"], lg
+        assert status[name] == lg["channels"]["GRIND_STATUS"] >= 10, (name, status, lg)
+    assert out["log"]["complete"] and not out["log"]["problems"], out["log"]
+    print(json.dumps({"steps": out["steps"], "load": out["load"],
+                      "log": {n: out["status"][n]["log"] for n in status}}))
 
 
 def test_lockstep_with_returns_between_strokes_equals_offline_bit_for_bit(tmp_path):
@@ -335,6 +379,44 @@ def test_restarted_process_daemon_resumes_on_the_same_surface(tmp_path):
     assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim after the restart"
     assert out["same_surface"] and out["same_profiles"]
     assert all(a == b and a is not None for a, b in out["infeed"]), out["infeed"]
+    # the log: the killed daemon's file as far as it got, the restarted one's, merged;
+    # every step is in it (the re-run steps' too)
+    assert out["log"]["complete"], out["log"]
+    assert [e["file"] for e in out["log"]["daemons"]["grind-processd"]] == [
+        "processd.lcmlog", "processd-1.lcmlog"], out["log"]
+
+
+LOG_FAIL_SCRIPT = textwrap.dedent("""
+    import sys
+    from grindtools import cli, cosim
+    run = cosim.run      # ./grind cosim with the process daemon's log on a full disk
+    cosim.run = lambda *a, **k: run(*a, **dict(k, log_fail="grind-processd"))
+    sys.exit(cli.main(["cosim", *sys.argv[1:]]))
+""")
+
+
+def test_an_incomplete_log_is_said_on_the_terminal_and_in_the_summary(tmp_path):
+    # The process daemon's log goes to /dev/full (every write fails: ENOSPC).  The run
+    # completes (its records and surface are whole), and says on the terminal and in
+    # summary.json that the log is incomplete, naming the daemon, the count and the cause.
+    out = tmp_path / "co"
+    r = subprocess.run([sys.executable, "-c", LOG_FAIL_SCRIPT, "--out", str(out),
+                        "--set", "workpiece.length_mm=16", "--set", "workpiece.width_mm=57",
+                        "--no-pictures"], capture_output=True, text=True, env=cosim_env(),
+                       timeout=250, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lg = json.loads((out / "summary.json").read_text())["cosim"]["log"]
+    assert lg["complete"] is False, lg
+    st = json.loads((out / "status.json").read_text())["daemons"]["grind-processd"]["log"]
+    assert st["written"] == 0 and st["failed"] == st["events"] > 0, st
+    assert "No space left on device" in st["error"], st
+    want = (f"grind-processd: {st['events']} of its {st['events']} events were not written to "
+            f"its log /dev/full")
+    assert any(p.startswith(want) for p in lg["problems"]), lg["problems"]
+    # the forces are missing from the merged log: the content check says so too
+    assert any("without a force" in p for p in lg["problems"]), lg["problems"]
+    assert "grind cosim: warning: the log cosim.lcmlog is incomplete" in r.stderr, r.stderr
+    assert want in r.stderr, r.stderr
 
 
 def test_cosim_command_writes_what_sim_writes(tmp_path):

@@ -137,7 +137,7 @@ def _clean(st: dict) -> None:
 
 def test_lockstep_over_can_equals_an_offline_run_on_quantised_messages(tmp_path):
     out = _run(tmp_path, dict(EVERYTHING, **{"machine.file": _machine(tmp_path)}))
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     assert out["steps"] == out["total"] > 4000
     # every record of the run (forces, the structure's response, the effects' doing) and
@@ -236,7 +236,7 @@ def test_realtime_over_can_completes(tmp_path):
     # there: this VM's hypervisor stalls would otherwise end it in the safe state)
     out = _run(tmp_path, {"workpiece.length_mm": 75.0, "workpiece.width_mm": 57.0,
                           "programme.passes": 2}, mode="realtime")
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     assert out["steps"] == out["total"] > 15000
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
@@ -261,7 +261,7 @@ def test_hostile_frames_are_counted_and_the_run_ends_as_an_undisturbed_one(tmp_p
     sent = out["report"]["can_fuzz_sent"]
     assert set(sent) == {"wrong_dlc", "unknown_id", "missing_member", "repeated_member",
                          "mixed_counters", "nan_pattern", "foreign"} and min(sent.values()) >= 15
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     # the same records and surface as the undisturbed run: the quantised offline one,
     # bit for bit (a set broken by a hostile frame is sent again)

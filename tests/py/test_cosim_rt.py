@@ -44,13 +44,20 @@ SCRIPT = textwrap.dedent("""
                       fuzz=args["fuzz"], stall=args["stall"])
     steps = None if facts["records"] is None else int(facts["records"].shape[0])
     total = facts["info"]["total_steps"]
-    same_surface = None
+    same_surface = same_poses = None
     if args["compare"] and facts["heights"] is not None:
-        h0 = sim.run(cfg, progress=False).heights_m
+        offline = sim.run(cfg, progress=False)
+        h0 = offline.heights_m
         h = facts["heights"]
         same_surface = bool(np.array_equal(h.view(np.uint64), h0.view(np.uint64)))
+        # what of a real-time record does not depend on when a force arrived: time and
+        # pose (on the rigid machine the commanded path), the structure's displacement
+        cols = [sim.COLUMNS.index(c) for c in ("t_s", "y_m", "z_m", "disp_y_m", "disp_z_m")]
+        a, b = facts["records"][:, cols], offline.records[:, cols]
+        same_poses = a.shape == b.shape and bool(np.array_equal(a.view(np.uint64), b.view(np.uint64)))
     print(json.dumps({"steps": steps, "total": total, "status": facts["status"],
-                      "report": facts["report"], "same_surface": same_surface}))
+                      "report": facts["report"], "same_surface": same_surface,
+                      "same_poses": same_poses, "log": facts["log"]}))
 """)
 
 
@@ -72,7 +79,7 @@ def test_realtime_run_completes_loses_nothing_and_counts_misses(tmp_path):
     # safe state as the policy says; this run is about completing and counting, so it
     # allows a hold of 100 periods (the kill tests below use the default 5).
     out = _run(tmp_path, hold=100)
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     assert out["steps"] == out["total"] > 15000
     for name in ("grind-processd", "grind-dynamicsd"):
@@ -139,7 +146,7 @@ def test_restarted_process_daemon_resumes_in_real_time_on_the_same_surface(tmp_p
     out = _run(tmp_path, hold=50, restart_in_stroke=1, compare=True, overrides=over)
     rs = out["report"]["restarted"]
     assert rs["exit_status_of_killed"] == -9 and rs["waited_for"] == "stroke-0001.ckpt"
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}, out["report"]
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
     assert d["safe_stops"] == 1 and d["rollbacks"] == 1, d
@@ -158,7 +165,7 @@ def test_realtime_with_returns_between_strokes_grinds_the_offline_surface(tmp_pa
     over = dict(OVERRIDES, **{"workpiece.length_mm": 40.0, "programme.alternate": False,
                               "programme.return_stroke_s": 0.3})
     out = _run(tmp_path, hold=100, compare=True, overrides=over)
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     assert out["steps"] == out["total"] and out["same_surface"], out
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
@@ -171,7 +178,7 @@ def test_fuzz_in_real_time_daemons_keep_running_and_count(tmp_path):
     # every channel) during a real-time run: both daemons finish the programme, on the
     # same (rigid-machine) surface as offline, and count what they dropped.
     out = _run(tmp_path, hold=100, fuzz=1500, compare=True)
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}, out["report"]
     sent = out["report"]["fuzz_sent"]
     assert min(sent.values()) > 0 and len(sent) == 5
@@ -193,7 +200,7 @@ def test_a_stall_across_a_stroke_end_is_held_and_caught_up(tmp_path):
     # path whatever the forces' lag, so the surface must equal the offline one bit for bit.
     out = _run(tmp_path, hold=1000, compare=True, stall=(0.96, 0.1))
     assert out["report"]["stalled"]["for_s"] >= 0.1
-    assert out["report"]["exit_status"] == {"lcm-logger": 0, "grind-processd": 0,
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}, out["report"]
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
     assert p["rt_steps_cut"] == out["total"], p

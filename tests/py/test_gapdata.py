@@ -742,9 +742,9 @@ def test_simrun_bad_summary(tmp_path):
 
 def test_lcmlog_equals_its_forces_csv(tmp_path):
     """A ./grind cosim folder read as its LCM log and as its forces.csv: the same passes,
-    forces and meta (but the sensor text) at every step the log has; steps the logger lost
-    (UDP: it happens under load) are filled in by interpolation when few, refused when a
-    long run is gone or the log is cut short, naming the pass."""
+    forces and meta (but the sensor text) at every step (the daemons' own logs hold every
+    one); steps missing from a log (one edited here) are filled in by interpolation when
+    few, refused when a long run is gone or the log is cut short, naming the pass."""
     import re
     import subprocess
     import sys
@@ -782,15 +782,12 @@ def test_lcmlog_equals_its_forces_csv(tmp_path):
                         hi += 1
                     assert min(x[lo], x[hi]) - 1e-6 <= x[i] <= max(x[lo], x[hi]) + 1e-6
 
-    try:
-        log = dataset.read(out)                  # the folder: its log is read
-    except DatasetError as e:
-        # lcm-logger loses datagrams under load (UDP; issue 12): the reader's refusal of a
-        # log with more lost than it may fill is the right answer, and it must say so
-        assert re.search(r"pass \d+: \d+ of its \d+ steps are missing from the log", str(e)), e
-        lost = len(steps[lcmlog.AXIS] | steps[lcmlog.FORCE]) - len(logged)
-        pytest.skip(f"the logger lost too much of this run under load ({e}); the refusal was "
-                    f"checked, the equality could not be ({lost} steps in one channel only)")
+    # the daemons log every step themselves (docs/cosim.md, "The log"): the log holds all
+    # of forces.csv's steps (its row count, the dynamics daemon's records), none filled in
+    summ_steps = int(summ["steps"])
+    assert logged == set(range(summ_steps)), (summ_steps, summ_steps - len(logged))
+    log = dataset.read(out)                      # the folder: its log is read
+    assert "filled in" not in log.meta["sampling"]["sensor"]
     csv = dataset.read(out / "forces.csv")
     assert log.kind == "lcmlog" and csv.kind == "simrun" and log.rate_hz == csv.rate_hz
     compare(log, csv)

@@ -13,9 +13,13 @@ the same configuration bit for bit.  This module:
      to the library in process and both daemons read;
   2. creates a network namespace for the run (``unshare --net``) with only ``lo`` up, a
      multicast route for 239.255.76.0/24 on it and ``?ttl=0`` in the URL, so no datagram
-     can leave the machine; inside it starts lcm-logger, grind-processd and
-     grind-dynamicsd, waits for the programme, stops everything cleanly;
-  3. writes under --out: the LCM log, forces.csv and summary.json in sim's formats, the
+     can leave the machine; inside it starts grind-processd and grind-dynamicsd, each
+     writing its own LCM event log of what it sends (--log), waits for the programme,
+     stops everything cleanly;
+  3. merges the daemons' logs into one cosim.lcmlog in time order and checks that it is
+     complete (every step's axis state and force, every event each daemon logged:
+     check_log; what is missing is said in summary.json and on the terminal);
+  4. writes under --out: the LCM log, forces.csv and summary.json in sim's formats, the
      surface (surface.gsf), the daemons' status reports (status.json) and pictures.
 
 With --transport can the per-step messages (axis states, forces, run controls) travel as
@@ -31,6 +35,7 @@ import json
 import os
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -45,7 +50,6 @@ from .config import ROOT
 
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
 MCAST_ROUTE = "239.255.76.0/24"
-LCM_LOGGER = "/usr/bin/lcm-logger"   # Debian's 1.3.1 (takes --lcm-url=)
 CHANNELS = ["GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL",
             "GRIND_SURFACE"]
 CAN_BUS = "grind"                    # the bus grind-canbus carries in the namespace
@@ -247,20 +251,17 @@ def _can_fuzz(url: str, count: int, seed: int, stop_at: float) -> dict[str, int]
     return sent
 
 
-def _raise_priority() -> None:
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, -10)
-    except OSError:
-        pass   # not permitted: the default priority
-
-
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int = 5, restart_in_stroke: int = -1,
            restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
            checkpoints: bool = True, restart_after: str = "", transport: str = "lcm",
-           can_fuzz: int = 0) -> int:
-    """Runs in the namespace: logger, process daemon, dynamics daemon; writes run.json.
+           can_fuzz: int = 0, log_fail: str = "") -> int:
+    """Runs in the namespace: process daemon, dynamics daemon, each with its own LCM event
+    log (--log: DAEMON.lcmlog in work, a restarted process daemon's processd-1.lcmlog);
+    writes run.json (with "logs": the files, per daemon, in the order written).
+    log_fail names a daemon whose log goes to /dev/full (every write fails:
+    a test of the log's failure report).
     transport="can": a grind-canbus first, and both daemons with --transport can:URL
     (the per-step messages on it); can_fuzz hostile frame groups sent on that bus during
     the run (_can_fuzz); the hub's report (frames, bits, load) in run.json's "canbus".
@@ -277,7 +278,15 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
     d = daemon_paths(build)
     rt = (["--mode", "realtime", "--period-us", str(period_us), "--hold-periods",
            str(hold_periods)] if mode == "realtime" else [])
-    log = work / "cosim.lcmlog"
+    logs: dict[str, list[str]] = {"grind-processd": [], "grind-dynamicsd": []}
+
+    def log_arg(name: str) -> list[str]:
+        short = name.split("-")[1]
+        n = len(logs[name])
+        path = "/dev/full" if log_fail == name else str(work / (
+            f"{short}.lcmlog" if n == 0 else f"{short}-{n}.lcmlog"))
+        logs[name].append(path)
+        return ["--log", path]
     env = dict(os.environ)
     env.pop("NOTIFY_SOCKET", None)
     procs: dict[str, subprocess.Popen] = {}
@@ -291,15 +300,6 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             hub, can_url = _start_canbus(build, work, env)
             tx = ["--transport", f"can:{can_url}"]
             report["can_url"] = can_url
-        with open(work / "lcm-logger.txt", "w") as lo:
-            # The logger cannot ask for a lost datagram again: it runs at a higher priority
-            # than the daemons (nice -10, root), so that it keeps draining its socket.
-            procs["lcm-logger"] = subprocess.Popen(
-                [LCM_LOGGER, f"--lcm-url={LCM_URL}", "--quiet", str(log)], stdout=lo,
-                stderr=subprocess.STDOUT, env=env, preexec_fn=_raise_priority)
-        while not log.exists() and time.monotonic() - t0 < 5:
-            time.sleep(0.01)
-        time.sleep(0.2)   # the logger subscribes after opening its file
         ckdir = work / "checkpoints"
         ckdir.mkdir(exist_ok=True)
         pargv = [str(d["grind-processd"]), "--config", str(work / "run.conf"),
@@ -308,15 +308,16 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                  *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
                    if checkpoints else [])]
         with open(work / "processd.txt", "w") as po:
-            procs["grind-processd"] = subprocess.Popen(pargv, stdout=po,
-                                                       stderr=subprocess.STDOUT, env=env)
+            procs["grind-processd"] = subprocess.Popen(pargv + log_arg("grind-processd"),
+                                                       stdout=po, stderr=subprocess.STDOUT,
+                                                       env=env)
         with open(work / "dynamicsd.txt", "w") as do:
             procs["grind-dynamicsd"] = subprocess.Popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
                  "--status-out", str(work / "dynamicsd.json"), *rt, *tx,
                  *(["--await-resume-s", "10"] if rt and (restart_in_stroke >= 0 or restart_after)
-                   else [])], stdout=do,
+                   else []), *log_arg("grind-dynamicsd")], stdout=do,
                 stderr=subprocess.STDOUT, env=env)
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
@@ -349,8 +350,9 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             with open(work / "processd.txt", "a") as po:
                 po.write(f"--- SIGKILLed at {killed_at:.3f} s; restarted with --resume ---\n")
                 po.flush()
-                procs["grind-processd"] = subprocess.Popen(pargv + ["--resume"], stdout=po,
-                                                           stderr=subprocess.STDOUT, env=env)
+                procs["grind-processd"] = subprocess.Popen(
+                    pargv + ["--resume"] + log_arg("grind-processd"), stdout=po,
+                    stderr=subprocess.STDOUT, env=env)
             report["restarted"] = {"daemon": "grind-processd", "killed_after_s": killed_at,
                                    "exit_status_of_killed": first.returncode,
                                    "waited_for": ck.name,
@@ -369,16 +371,16 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             procs["grind-processd"].wait(3)
         except subprocess.TimeoutExpired:
             _stop(procs["grind-processd"], signal.SIGTERM, 10)
-        time.sleep(0.2)   # let the logger take the last datagrams
     finally:
-        for name in ("grind-dynamicsd", "grind-processd", "lcm-logger"):
+        for name in ("grind-dynamicsd", "grind-processd"):
             if name in procs:
-                _stop(procs[name], signal.SIGTERM if name != "lcm-logger" else signal.SIGINT, 10)
+                _stop(procs[name], signal.SIGTERM, 10)
         if hub is not None:
             report["canbus"] = _stop_canbus(hub, work)
             report["canbus_exit_status"] = hub.returncode
     report["exit_status"] = {n: p.returncode for n, p in procs.items()}
     report["wall_s"] = time.monotonic() - t0
+    report["logs"] = logs
     (work / "run.json").write_text(json.dumps(report, indent=2) + "\n")
     return 0
 
@@ -390,14 +392,16 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
         checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "",
-        transport: str = "lcm", can_fuzz: int = 0) -> dict:
+        transport: str = "lcm", can_fuzz: int = 0, log_fail: str = "") -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
     returned without records or heights (the survivor's status says how it ended).
     conf_text replaces the run configuration written from cfg (e.g. another setpoint
     source: docs/cosim.md); cfg still gives the grid.  transport="can" carries the per-step
-    messages on a CAN bus (docs/cantransport.md), can_fuzz hostile frames on it."""
+    messages on a CAN bus (docs/cantransport.md), can_fuzz hostile frames on it; log_fail
+    a daemon whose log cannot be written (inside).  The daemons' logs are merged into work/cosim.lcmlog and
+    checked (facts["log"]: check_log), whatever the end."""
     if mode not in ("lockstep", "realtime"):
         raise CosimError(f"mode {mode!r}: expected lockstep or realtime")
     if transport not in TRANSPORTS:
@@ -423,7 +427,8 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             "--restart-delay-s", str(restart_delay_s),
             *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
             *([] if checkpoints else ["--no-checkpoints"]),
-            "--transport", transport, "--can-fuzz", str(int(can_fuzz))]
+            "--transport", transport, "--can-fuzz", str(int(can_fuzz)),
+            "--log-fail", log_fail]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -438,9 +443,11 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         p = work / f
         status[n] = json.loads(p.read_text()) if p.exists() else None
     rc = report["exit_status"]
+    logcheck = merge_logs(work, report, status, mode, info["total_steps"], _segments(info),
+                          ended_early=bool(kill))
     if kill:
         return {"records": None, "heights": None, "status": status, "report": report,
-                "info": info, "wall_s": wall}
+                "info": info, "wall_s": wall, "log": logcheck}
     if rc.get("grind-dynamicsd") != 0 or rc.get("grind-processd") != 0:
         logs = "; ".join(f"{n}: {(work / t).read_text().strip()[-500:]}"
                          for n, t in (("processd", "processd.txt"), ("dynamicsd", "dynamicsd.txt"))
@@ -452,7 +459,152 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
              if "-step-" not in p.name}   # the surfaces at stroke starts, not inside one
     return {"records": rec, "heights": h, "status": status, "report": report, "info": info,
             "conf_text": text,
-            "wall_s": wall, "checkpoints": ckpts}
+            "wall_s": wall, "checkpoints": ckpts, "log": logcheck}
+
+
+def _segments(info: dict) -> list[tuple[int, int]]:
+    """The setpoint source's segments as [first, end) steps: a stroke and its return."""
+    out, k = [], 0
+    for (_s, _p, n, _y0), nret in zip(info["jobs"], info["returns"]):
+        out.append((k, k + n + nret))
+        k += n + nret
+    return out
+
+
+def _missing(want: set[int], have: set[int]) -> str:
+    gone = sorted(want - have)
+    return f"{len(gone)} (the first: {gone[0]})" if gone else "0"
+
+
+def merge_logs(work: Path, report: dict, status: dict, mode: str,
+               total_steps: int | None = None, segments: list[tuple[int, int]] | None = None,
+               ended_early: bool = False) -> dict:
+    """Merges the daemons' own event logs (run.json's "logs") into work/cosim.lcmlog, in
+    time order (each event's utime is its send time; a daemon's own events keep their
+    order), event numbers 0, 1, 2, ... (written by LCM's Python EventLog), and checks
+    that it is complete:
+
+      - every daemon that wrote a final status says its log took every event it was
+        handed (no write failed) and its file holds exactly those, channel by channel,
+        undamaged (a killed incarnation's file may end in a cut event: noted, dropped);
+      - lockstep over LCM: every step 0 .. total_steps - 1 has its axis state and its
+        force; real time: every period's axis state (the periods' first steps, from the
+        segments [first, end) and the steps a period) and, in each process daemon's file,
+        its forces of periods 0, 1, ... without a gap.
+
+    Returns {"file", "events", "channels", "complete", "problems", "notes", "daemons"};
+    problems lists what is missing (complete is False then).  ended_early (a daemon was
+    killed): the content checks are left out (the run did not reach its end)."""
+    import heapq
+    import lcm
+    from . import lcmlog
+    axis_t, force_t = lcmlog._grindmsg()
+    problems: list[str] = []
+    notes: list[str] = []
+    daemons: dict[str, list[dict]] = {}
+    streams: list[list[tuple[int, str, bytes]]] = []     # per file, in the order written
+    per_file: dict[str, list[tuple[str, bytes]]] = {}
+    for name, paths in (report.get("logs") or {}).items():
+        st = status.get(name) or {}
+        daemons[name] = []
+        for i, p in enumerate(paths):
+            path = Path(p)
+            final = i == len(paths) - 1 and bool(st)   # the incarnation whose status we have
+            shown = path.name if path.parent == work else str(path)
+            entry: dict = {"file": shown, "events": 0}
+            daemons[name].append(entry)
+            if final and "log" in st:
+                lg = st["log"]
+                entry.update(handed=lg["events"], written=lg["written"], failed=lg["failed"],
+                             waits=lg["waits"], wait_max_us=lg["wait_max_us"])
+                if lg["failed"] or lg["error"] or lg["written"] != lg["events"]:
+                    problems.append(f"{name}: {lg['failed']} of its {lg['events']} events were "
+                                    f"not written to its log {shown}"
+                                    + (f" ({lg['error']})" if lg["error"] else ""))
+            if not path.is_file():
+                problems.append(f"{name}: its log {shown} is not a file: nothing of it merged")
+                continue
+            try:
+                ev = lcmlog.read_events(path)
+            except lcmlog.LogError as e:
+                problems.append(f"{name}: {e}")
+                continue
+            entry["events"] = len(ev.events)
+            per_file[str(path)] = [(ch, data) for _n, ch, data, _o in ev.events]
+            streams.append([(ut, ch, data) for (_n, ch, data, _o), ut
+                            in zip(ev.events, ev.utimes)])
+            cut = (ev.truncated or "") + "; ".join(d.what for d in ev.damage)
+            if cut and not final:
+                notes.append(f"{name} (killed) wrote {shown}: {cut}: the cut event is "
+                             "left out")
+            elif cut:
+                problems.append(f"{name}: its log {shown} is damaged: {cut}")
+            if final and "log" in st:
+                counts = {c: 0 for c in CHANNELS}
+                for ch, _d in per_file[str(path)]:
+                    counts[ch] = counts.get(ch, 0) + 1
+                for ch, n in st["log"]["channels"].items():
+                    if counts.get(ch, 0) != n:
+                        problems.append(f"{name}: its log {shown} holds {counts.get(ch, 0)} "
+                                        f"{ch} events, it logged {n}")
+            elif not final:
+                notes.append(f"{name}: {shown} is a killed incarnation's log "
+                             f"({len(ev.events)} events): no final count to check it against")
+    # by send time; heapq.merge keeps each file's own order, whatever its clock did
+    out = work / "cosim.lcmlog"
+    w = lcm.EventLog(str(out), "w", overwrite=True)
+    channels: dict[str, int] = {}
+    n_events = 0
+    for ut, ch, data in heapq.merge(*streams, key=lambda e: e[0]):
+        w.write_event(ut, ch, data)
+        channels[ch] = channels.get(ch, 0) + 1
+        n_events += 1
+    w.close()
+
+    def steps(ch: str, decode) -> set[int]:
+        got = set()
+        for events in per_file.values():
+            for chan, data in events:
+                if chan == ch:
+                    try:
+                        m = decode(data)
+                    except (ValueError, struct.error):
+                        continue
+                    got.add(m.step)
+        return got
+
+    if ended_early:
+        notes.append("a daemon was killed: the log's steps are not checked against the programme")
+    elif report.get("transport", "lcm") != "lcm":
+        notes.append("the per-step messages travelled on CAN: the log holds the status and "
+                     "surface channels only")
+    elif mode == "lockstep" and total_steps is not None:
+        want = set(range(int(total_steps)))
+        axis = steps("GRIND_AXIS_STATE", axis_t.decode)
+        force = steps("GRIND_PROCESS_FORCE", force_t.decode)
+        if not want <= axis or not want <= force:
+            problems.append(f"steps without an axis state in the log: {_missing(want, axis)}; "
+                            f"without a force: {_missing(want, force)} (of {len(want)})")
+    else:
+        nsub = int((status.get("grind-dynamicsd") or {}).get("rt_steps_per_period") or 0)
+        if nsub > 0 and segments:
+            want = {k for a, b in segments for k in range(a, b, nsub)}
+            axis = steps("GRIND_AXIS_STATE", axis_t.decode)
+            if not want <= axis:
+                problems.append(f"periods without an axis state in the log: "
+                                f"{_missing(want, axis)} (of {len(want)})")
+        for p in (report.get("logs") or {}).get("grind-processd", []):
+            if p not in per_file:
+                continue
+            got = set()
+            for ch, data in per_file[p]:
+                if ch == "GRIND_PROCESS_FORCE":
+                    got.add(force_t.decode(data).step)
+            if got and got != set(range(max(got) + 1)):
+                problems.append(f"grind-processd: {Path(p).name}: periods without a force: "
+                                f"{_missing(set(range(max(got) + 1)), got)}")
+    return {"file": out.name, "events": n_events, "channels": channels,
+            "complete": not problems, "problems": problems, "notes": notes, "daemons": daemons}
 
 
 def result_of(cfg: cfgmod.Config, facts: dict):
@@ -510,11 +662,13 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Run the programme as a co-simulation of the two daemons (docs/cosim.md), in\n"
             "lockstep: every step waits for the peer's message of that step, so the forces\n"
             "equal ./grind sim on the same configuration bit for bit.  Everything runs in a\n"
-            "private network namespace (lo only, multicast route, ttl=0; needs root), with\n"
-            "lcm-logger recording every channel.  --mode realtime runs both daemons on a\n"
+            "private network namespace (lo only, multicast route, ttl=0; needs root); each\n"
+            "daemon logs every message it sends itself.  --mode realtime runs both daemons on a\n"
             "fixed period instead (--period-us, 1 kHz default; the latest peer message held\n"
             "for at most --hold-periods periods, then a safe stop).  Writes to DIR:\n"
-            "  cosim.lcmlog       the LCM log (lcm-logplayer, Python lcm.EventLog)\n"
+            "  cosim.lcmlog       the LCM log (lcm-logplayer, Python lcm.EventLog): every\n"
+            "                     step's axis state and force, every status; checked, and\n"
+            "                     anything missing said in summary.json and here\n"
             "  forces.csv, summary.json, surface.gsf, waviness.csv, *.png   as ./grind sim\n"
             "  status.json        the daemons' final status (counters, exit status)\n"
             "  run.conf           the run configuration the daemons read\n"
@@ -576,7 +730,8 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         summ["wall_time_s"] = facts["wall_s"]
         summ["cosim"] = {"mode": args.mode, "transport": args.transport, "lcm_url": LCM_URL,
                          "steps_per_s": summ["steps"] / max(facts["report"]["wall_s"], 1e-9),
-                         "status": facts["status"], "run": facts["report"]}
+                         "status": facts["status"], "run": facts["report"],
+                         "log": facts["log"]}
         bus = can_bus_summary(facts, args.mode, args.period_us)
         if bus:
             summ["cosim"]["can"] = bus
@@ -594,6 +749,8 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
         return 1
     shutil.rmtree(work, ignore_errors=True)
+    for line in log_warnings(facts["log"]):   # said even with --quiet
+        print(f"grind cosim: warning: {line}", file=sys.stderr)
     if not args.quiet:
         fmt = lambda v, f: "n/a" if v is None else format(v, f)
         print(f"cosim: {summ['steps']} {args.mode} steps in {facts['report']['wall_s']:.2f} s "
@@ -608,6 +765,16 @@ def cmd_cosim(args: argparse.Namespace) -> int:
                   f"{bus['bitrate'] / 1e6:g} Mbit/s; {bus['overload_windows']} overloaded "
                   f"windows")
     return 0
+
+
+def log_warnings(check: dict) -> list[str]:
+    """The terminal's lines for an incomplete log (merge_logs' problems); none when the
+    log is complete."""
+    if check.get("complete"):
+        return []
+    return [f"the log {check['file']} is incomplete ({check['events']} events): {p}"
+            for p in check["problems"]] + ["the per-step data in forces.csv comes from the "
+                                           "dynamics daemon's records, not from the log"]
 
 
 def can_bus_summary(facts: dict, mode: str, period_us: int) -> dict | None:
@@ -658,11 +825,12 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--no-checkpoints", action="store_true")
     ap.add_argument("--transport", choices=TRANSPORTS, default="lcm")
     ap.add_argument("--can-fuzz", type=int, default=0)
+    ap.add_argument("--log-fail", default="")
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
                   tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after,
-                  a.transport, a.can_fuzz)
+                  a.transport, a.can_fuzz, a.log_fail)
 
 
 if __name__ == "__main__":

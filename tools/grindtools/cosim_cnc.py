@@ -39,7 +39,8 @@ def emulator_argv(programme: Path, out: Path, clock: str, period_ms: float) -> l
 
 def inside(work: Path, build: Path, master: list[str], timeout_s: float,
            dyn_extra: list[str], checkpoints: bool = True) -> int:
-    """In the namespace: the bus, lcm-logger, both daemons and the master; writes run.json."""
+    """In the namespace: the bus, both daemons (each logging what it sends: --log) and the
+    master; writes run.json."""
     d = cosim.daemon_paths(build)
     hub_bin = build / "daemons" / "can" / "grind-canbus"
     env = dict(os.environ)
@@ -53,14 +54,9 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
         procs["grind-canbus"] = subprocess.Popen(
             [str(hub_bin), BUS, "--port", str(PORT), "--log", str(work / "can.log")],
             stdout=hub_out, stderr=subprocess.STDOUT, env=env)
-        log = work / "cosim.lcmlog"
-        with open(work / "lcm-logger.txt", "w") as lo:
-            procs["lcm-logger"] = subprocess.Popen(
-                [cosim.LCM_LOGGER, f"--lcm-url={cosim.LCM_URL}", "--quiet", str(log)], stdout=lo,
-                stderr=subprocess.STDOUT, env=env, preexec_fn=cosim._raise_priority)
-        while not log.exists() and time.monotonic() - t0 < 5:
-            time.sleep(0.01)
-        time.sleep(0.2)   # the logger subscribes after opening its file; the hub listens
+        report["logs"] = {n: [str(work / f"{n.split('-')[1]}.lcmlog")]
+                          for n in ("grind-processd", "grind-dynamicsd")}
+        time.sleep(0.2)   # the hub listens
         ckdir = work / "checkpoints"
         ckdir.mkdir(exist_ok=True)
         with open(work / "processd.txt", "w") as po:
@@ -68,6 +64,7 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
                 [str(d["grind-processd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", cosim.LCM_URL, "--surface-out", str(work / "surface.f64"),
                  "--status-out", str(work / "processd.json"),
+                 "--log", report["logs"]["grind-processd"][0],
                  *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
                    if checkpoints else [])], stdout=po, stderr=subprocess.STDOUT, env=env)
         with open(work / "dynamicsd.txt", "w") as do:
@@ -75,7 +72,8 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", cosim.LCM_URL, "--record", str(work / "records.f64"),
                  "--status-out", str(work / "dynamicsd.json"), "--cnc", BUS_URL,
-                 "--cnc-log", str(work / "cnc_periods.csv"), *dyn_extra],
+                 "--cnc-log", str(work / "cnc_periods.csv"),
+                 "--log", report["logs"]["grind-dynamicsd"][0], *dyn_extra],
                 stdout=do, stderr=subprocess.STDOUT, env=env)
         time.sleep(0.2)   # the drives' boot-up messages go out as they join the bus
         with open(work / "master.txt", "w") as mo:
@@ -92,11 +90,10 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
             procs["grind-processd"].wait(5)
         except subprocess.TimeoutExpired:
             cosim._stop(procs["grind-processd"], signal.SIGTERM, 10)
-        time.sleep(0.2)   # the logger's last datagrams
     finally:
-        for name in ("master", "grind-dynamicsd", "grind-processd", "lcm-logger", "grind-canbus"):
+        for name in ("master", "grind-dynamicsd", "grind-processd", "grind-canbus"):
             if name in procs:
-                cosim._stop(procs[name], signal.SIGINT if name == "lcm-logger" else signal.SIGTERM, 10)
+                cosim._stop(procs[name], signal.SIGTERM, 10)
     hub_out.seek(0)
     lines = [ln for ln in hub_out.read().splitlines() if ln.startswith("{")]
     hub_out.close()
@@ -147,6 +144,8 @@ def run(conf_text: str, work: Path, master: list[str], build: Path | None = None
         facts["heights"] = np.fromfile(work / "surface.f64", dtype=np.float64).reshape(grid)
     if (work / "cnc_periods.csv").exists():
         facts["motion"] = motion.read(work / "cnc_periods.csv")
+    facts["log"] = cosim.merge_logs(work, report, status, "lockstep",
+                                    None if facts["records"] is None else len(facts["records"]))
     return facts
 
 
@@ -219,7 +218,7 @@ def cmd(args, cfg) -> int:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
         return 1
     rc = facts["report"]["exit_status"]
-    failed = {n: c for n, c in rc.items() if c not in (0, None) and n != "lcm-logger"}
+    failed = {n: c for n, c in rc.items() if c not in (0, None)}
     if facts["records"] is None or facts["motion"] is None or facts["heights"] is None:
         print(f"grind cosim: error: the chain left no records (exit status {rc}); files kept in "
               f"{work}", file=sys.stderr)
@@ -232,7 +231,7 @@ def cmd(args, cfg) -> int:
                    "drives": facts["status"]["grind-dynamicsd"].get("cnc"),
                    "emulator": json.loads(emu.read_text()) if emu.exists() else None,
                    "canbus": facts["report"].get("canbus"),
-                   "offline": cmp, "exit_status": rc}
+                   "offline": cmp, "exit_status": rc, "log": facts["log"]}
     summ["wall_time_s"] = facts["wall_s"]
 
     def write(tmp: Path) -> None:
@@ -248,6 +247,8 @@ def cmd(args, cfg) -> int:
     outputs.staged(out, write)
     shutil.rmtree(work, ignore_errors=True)
     same = cmp.get("record_doubles_differing") == 0 and cmp.get("surface_cells_differing") == 0
+    for line in cosim.log_warnings(facts["log"]):
+        print(f"grind cosim: warning: {line}", file=sys.stderr)
     if not args.quiet:
         d = summ["cnc"]["drives"] or {}
         print(f"cosim --cnc: {summ['steps']} steps, {d.get('syncs', 0)} SYNCs of "

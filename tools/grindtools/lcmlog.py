@@ -65,6 +65,7 @@ class Events:
     events: list[tuple[int, str, bytes, int]]   # (event number, channel, data, byte offset)
     damage: list[Damage] = field(default_factory=list)
     truncated: str | None = None                # the message, when the last event is cut
+    utimes: list[int] = field(default_factory=list)   # each event's timestamp, us
 
 
 def looks_like_log(path: Path) -> bool:
@@ -104,7 +105,7 @@ def read_events(path: Path) -> Events:
             else:
                 bad_at = pos if bad_at is None else bad_at
             break
-        sync, num, _ut, clen, dlen = HEADER.unpack_from(buf, pos)
+        sync, num, ut, clen, dlen = HEADER.unpack_from(buf, pos)
         if sync != SYNC or not 0 < clen <= MAX_CHANNEL or dlen > MAX_DATA:
             if bad_at is None:
                 bad_at = pos
@@ -130,6 +131,7 @@ def read_events(path: Path) -> Events:
             continue
         close_bad(pos, num)
         out.events.append((num, ch, buf[pos + HEADER.size + clen:end], pos))
+        out.utimes.append(ut)
         prev = num
         pos = end
     close_bad(n, None)
@@ -349,11 +351,12 @@ def read(path: Path, dt_s: float | None = None) -> Log:
             problem = problem or (f"{path}: pass {p}: {lost} of its {len(sel) + lost} steps "
                                   "missing from the log (more than 20 %)")
         elif lost:
-            # UDP multicast may drop datagrams on the way to lcm-logger (docs/cosim.md);
-            # the time base is the step number, so a gap is only fewer samples.
+            # ./grind cosim's logs hold every step (the daemons write them, docs/cosim.md);
+            # a log of another recorder (lcm-logger on the group drops datagrams under
+            # load) or an edited one may not.  The time base is the step number, so a gap
+            # is only fewer samples.
             warnings.append(f"{path}: pass {p}: {lost} of its {len(sel) + lost} steps are "
-                            "missing from the log (datagrams the logger lost); the pass is "
-                            "judged on the rest")
+                            "missing from the log; the pass is judged on the rest")
         strokes.append(Stroke(p, sel * dt, fa[:, 0], fa[:, 1], v * 60.0,
                               om * 60.0 / (2 * math.pi), cut * 1e3, problem))
     if only_axis:

@@ -67,9 +67,11 @@ MIN_AIR_SAMPLES = 16
 # anti-alias filter's half length and a few samples of travel (docs/gapdata.md).
 AIR_MARGIN_MM = 1.0
 AIR_MARGIN_SAMPLES = 3
-# An LCM log may lose datagrams on their way to lcm-logger (docs/cosim.md): a pass that lost
-# at most this fraction of its steps, in runs no longer than LOG_LOST_RUN, has them filled in
-# by linear interpolation (and says so in the meta's sampling.sensor); more is refused.
+# ./grind cosim's log holds every step (the daemons write it themselves, docs/cosim.md); a
+# log recorded otherwise (lcm-logger on the group drops datagrams under load) or edited may
+# not: a pass missing at most this fraction of its steps, in runs no longer than
+# LOG_LOST_RUN, has them filled in by linear interpolation (and says so in the meta's
+# sampling.sensor); more is refused.
 LOG_LOST_FRACTION = 0.05
 LOG_LOST_RUN = 100
 # A pass has contact when the median force over the contact span exceeds the air level
@@ -700,7 +702,7 @@ def read_simrun(folder: Path) -> Dataset:
 def read_lcmlog(log: Path) -> Dataset:
     """An LCM log of ./grind cosim (the file, or the run folder holding cosim.lcmlog); the
     configuration from the run folder's summary.json.  Every step of each segment (pass)
-    must be in the log, but for a few the logger lost (LOG_LOST_FRACTION, filled in):
+    must be in the log, but for a few missing (LOG_LOST_FRACTION, filled in):
     axis_state_t (cmd_y_m, the commanded Y) and process_force_t (out[OUT_FY], out[OUT_FZ],
     the filtered machine-frame force), joined on the step."""
     from .. import lcmlog
@@ -763,7 +765,7 @@ def read_lcmlog(log: Path) -> Dataset:
         lines[i + 1] = full              # "line" numbers of a log are its steps
     sensor = ("simulated: ./grind cosim LCM log, process_force_t.out[] machine-frame force of "
               "the workpiece on the wheel (fn_N = out[OUT_FZ], ft_N = -spin * out[OUT_FY]), "
-              "every step" + ("; steps the logger lost, per pass " + str(filled)
+              "every step" + ("; steps missing from the log, per pass " + str(filled)
                               + ", filled in by linear interpolation" if any(filled) else ""))
     name = folder.name if log.name == "cosim.lcmlog" else log.stem
     return _derived(log, "lcmlog", name, summ, cfg, sp, 1.0 / dt, sensor, per_pass, lines, log,
