@@ -109,3 +109,48 @@ def run_json_script(argv: list[str], timeout_s: float) -> dict:
                        cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+# What each daemon listens to on LCM (docs/cosim.md, "Messages"), and the reason each kind
+# of hostile datagram (grindtools.cosim._hostile) is refused for (daemons/common/
+# gd_udpm.h): the test's own statement of the protocol, not the code's tables.
+LISTENS = {"grind-processd": {"GRIND_AXIS_STATE", "GRIND_STATUS", "GRIND_RUN_CONTROL"},
+           "grind-dynamicsd": {"GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL"}}
+HOSTILE_REASON = {"crafted_fragment": "fragment", "fragments": "fragment",
+                  "bad_magic": "bad_magic", "no_terminator": "no_terminator",
+                  "oversize": "oversize", "truncated": "truncated",
+                  "bad_channel": "bad_channel",
+                  # well formed up to the payload: refused on a channel listened to,
+                  # ignored on the others
+                  "short_payload": "wrong_size", "other_fingerprint": "bad_fingerprint"}
+
+
+def check_hostile_counts(report: dict, status: dict) -> dict:
+    """Every hostile datagram the run's sender sent is counted by each daemon under its
+    reason (or, on a channel it does not listen to, as ignored); the datagrams the kernel
+    dropped for want of buffer (counted too) are the only allowance.  Returns the
+    per-daemon refusal counts."""
+    h = report["hostile"]
+    assert h["all_while_running"], h            # every datagram went out during the run
+    sent = h["sent"]
+    assert set(sent) == set(HOSTILE_REASON) and all(min(v.values()) > 0 for v in sent.values())
+    assert sent["crafted_fragment"]["GRIND_AXIS_STATE"] > 0
+    counts = {}
+    for name, listens in LISTENS.items():
+        u = status[name]["udpm"]
+        want = {r: 0 for r in u["refused"]}
+        ignored = 0
+        for kind, per_channel in sent.items():
+            for ch, n in per_channel.items():
+                if kind in ("short_payload", "other_fingerprint") and ch not in listens:
+                    ignored += n
+                else:
+                    want[HOSTILE_REASON[kind]] += n
+        drop = u["kernel_dropped"]
+        for reason, n in want.items():
+            assert n - drop <= u["refused"][reason] <= n, (name, reason, u, want)
+        assert u["ignored"] >= ignored - drop, (name, u, ignored)
+        assert sum(u["refused"].values()) == status[name]["rx_bad_decode"], (name, u)
+        counts[name] = {"refused": u["refused"], "ignored": u["ignored"],
+                        "kernel_dropped": drop, "want": want}
+    return counts

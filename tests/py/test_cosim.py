@@ -18,7 +18,7 @@ import textwrap
 from pathlib import Path
 
 
-from conftest import COSIM_BUILD, cosim_env, cosim_marks, run_json_script
+from conftest import COSIM_BUILD, check_hostile_counts, cosim_env, cosim_marks, run_json_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -85,7 +85,7 @@ SCRIPT = textwrap.dedent("""
     try:
         facts = cosim.run(cfg, Path(args["work"]), Path(args["build"]), timeout_s=240,
                           fuzz=args["fuzz"], restart_in_stroke=args["restart_in_stroke"],
-                          restart_delay_s=args["restart_delay_s"])
+                          restart_delay_s=args["restart_delay_s"], hostile=args["hostile"])
     finally:
         alive = all(b.poll() is None for b in busy)
         for b in busy:
@@ -126,12 +126,13 @@ def _machine(tmp_path: Path, machine: str = MACHINE) -> Path:
 
 
 def _run(tmp_path: Path, fuzz: int = 0, restart_in_stroke: int = -1, machine: str = MACHINE,
-         restart_delay_s: float = 0.15, load: bool = False, **extra) -> dict:
+         restart_delay_s: float = 0.15, hostile: int = 0, load: bool = False,
+         **extra) -> dict:
     mfile = _machine(tmp_path, machine)
     over = dict(OVERRIDES, **{"machine.file": str(mfile)}, **extra)
     arg = json.dumps({"overrides": over, "work": str(tmp_path / "work"), "build": str(BUILD),
                       "fuzz": fuzz, "restart_in_stroke": restart_in_stroke,
-                      "restart_delay_s": restart_delay_s, "load": load})
+                      "restart_delay_s": restart_delay_s, "hostile": hostile, "load": load})
     return run_json_script([sys.executable, "-c", SCRIPT, arg], 280)
 
 
@@ -353,6 +354,29 @@ def test_fuzz_every_channel_daemons_survive_and_count(tmp_path):
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
     assert p["rx_bad_decode"] > 0 and p["rx_bad_value"] > 0 and p["rx_bad_step"] > 0, p
     assert d["rx_bad_decode"] > 0 and d["rx_bad_value"] > 0, d
+
+
+def test_hostile_datagrams_on_every_channel_are_refused_before_liblcm(tmp_path):
+    # Issue 12: one LCM fragment (LC03, message size 1000, offset 0xFFFFFF00, fragment 0
+    # of 2, 400 bytes) made grind-processd, grind-dynamicsd and lcm-logger die with
+    # SIGSEGV in liblcm's reassembly.  Sent on every channel during a lockstep run, with
+    # well-formed fragments, other magics, channels without their NUL or of control
+    # characters, oversize datagrams, headers cut short, payloads cut short and payloads
+    # with another type's fingerprint: both daemons finish the programme with records and
+    # surface bit for bit ./grind sim's (what an undisturbed run gives: the test above),
+    # every datagram counted under its reason by each daemon, and a complete log.
+    out = _run(tmp_path, hostile=20, **{"workpiece.length_mm": 30.0})
+    assert out["report"]["exit_status"] == {"grind-processd": 0, "grind-dynamicsd": 0}
+    assert out["same"], f"{out['ndiff']} doubles differ from ./grind sim under hostile datagrams"
+    assert out["same_surface"] and out["same_profiles"]
+    counts = check_hostile_counts(out["report"], out["status"])
+    for name, c in counts.items():
+        assert c["refused"]["fragment"] >= 3 * 20 * 5 - c["kernel_dropped"], (name, c)
+        st = out["status"][name]
+        # nothing hostile reached a handler: no message was refused for its values
+        assert st["rx_bad_value"] == 0 and st["rx_bad_step"] == 0, st
+    assert out["log"]["complete"], out["log"]
+    print(json.dumps(counts))
 
 
 def test_restarted_process_daemon_resumes_on_the_same_surface(tmp_path):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import COSIM_BUILD, cosim_marks, run_json_script
+from conftest import COSIM_BUILD, check_hostile_counts, cosim_marks, run_json_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -41,7 +41,7 @@ SCRIPT = textwrap.dedent("""
                       mode="realtime", period_us=args["period_us"], kill=args["kill"],
                       kill_after_s=args["kill_after_s"], hold_periods=args["hold"],
                       restart_in_stroke=args["restart_in_stroke"], restart_delay_s=0.4,
-                      fuzz=args["fuzz"], stall=args["stall"])
+                      fuzz=args["fuzz"], stall=args["stall"], hostile=args["hostile"])
     steps = None if facts["records"] is None else int(facts["records"].shape[0])
     total = facts["info"]["total_steps"]
     same_surface = same_poses = None
@@ -63,12 +63,13 @@ SCRIPT = textwrap.dedent("""
 
 def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5,
          restart_in_stroke: int = -1, fuzz: int = 0, compare: bool = False,
-         overrides: dict | None = None, stall: tuple[float, float] | None = None) -> dict:
+         overrides: dict | None = None, stall: tuple[float, float] | None = None,
+         hostile: int = 0) -> dict:
     arg = json.dumps({"overrides": overrides or OVERRIDES, "work": str(tmp_path / "work"),
                       "build": str(BUILD), "period_us": PERIOD_US, "kill": kill,
                       "kill_after_s": kill_after_s, "hold": hold,
                       "restart_in_stroke": restart_in_stroke, "fuzz": fuzz,
-                      "compare": compare, "stall": stall})
+                      "compare": compare, "stall": stall, "hostile": hostile})
     return run_json_script([sys.executable, "-c", SCRIPT, arg], 100)
 
 
@@ -188,6 +189,27 @@ def test_fuzz_in_real_time_daemons_keep_running_and_count(tmp_path):
     assert d["rx_bad_decode"] > 0 and d["rx_bad_value"] > 0, d
     assert out["steps"] == out["total"]
     assert out["same_surface"] is True
+
+
+def test_hostile_datagrams_in_real_time_are_refused_and_counted(tmp_path):
+    # The hostile datagrams of test_cosim.py (the crafted fragment of issue 12 among
+    # them) on every channel during a real-time run on the rigid machine: both daemons
+    # finish the programme; the surface, and every record's time, pose and displacement
+    # (what of a real-time record does not depend on when a force arrived), are the
+    # offline run's bit for bit, as an undisturbed run's are; every datagram is counted
+    # under its reason by each daemon; the log is complete.
+    out = _run(tmp_path, hold=100, hostile=40, compare=True)
+    assert out["report"]["exit_status"] == {"grind-processd": 0,
+                                            "grind-dynamicsd": 0}, out["report"]
+    assert out["steps"] == out["total"]
+    assert out["same_surface"] is True and out["same_poses"] is True
+    p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
+    assert p["state"] == d["state"] == "done"
+    assert p["rt_steps_cut"] == out["total"], p
+    check_hostile_counts(out["report"], out["status"])
+    for st in (p, d):
+        assert st["rx_bad_value"] == 0 and st["lost"] == 0, st
+    assert out["log"]["complete"], out["log"]
 
 
 def test_a_stall_across_a_stroke_end_is_held_and_caught_up(tmp_path):

@@ -49,6 +49,7 @@ from . import native, plan
 from .config import ROOT
 
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
+LCM_GROUP, LCM_PORT = "239.255.76.67", 7667     # LCM_URL's
 MCAST_ROUTE = "239.255.76.0/24"
 CHANNELS = ["GRIND_AXIS_STATE", "GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL",
             "GRIND_SURFACE"]
@@ -144,6 +145,140 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
         sent[ch] += 1
         time.sleep(0.0005)
     return sent
+
+
+# What each daemon listens to on LCM (the LCM transport; with --transport can only
+# GRIND_STATUS): a datagram on another channel is ignored, not refused.
+LISTENS = {"grind-processd": {"GRIND_AXIS_STATE", "GRIND_STATUS", "GRIND_RUN_CONTROL"},
+           "grind-dynamicsd": {"GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL"}}
+# The kinds _hostile sends, and the reason a daemon refuses each for (daemons/common/
+# gd_udpm.h); None: wrong_size / bad_fingerprint on a channel the daemon listens to,
+# ignored on the others.
+HOSTILE_KINDS = {"crafted_fragment": "fragment", "fragments": "fragment",
+                 "bad_magic": "bad_magic", "no_terminator": "no_terminator",
+                 "oversize": "oversize", "truncated": "truncated", "bad_channel": "bad_channel",
+                 "short_payload": None, "other_fingerprint": None}
+
+
+def _mcast_socket(listen: bool = False):
+    """A UDP socket on the run's LCM group (the namespace's lo only; TTL 0): to send to it,
+    or (listen) joined to it and bound to its port."""
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+    s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+    if listen:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((LCM_GROUP, LCM_PORT))
+        s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
+                     socket.inet_aton(LCM_GROUP) + socket.inet_aton("0.0.0.0"))
+    return s
+
+
+def _wait_for_statuses(build: Path, names: set[str], stop_at: float,
+                       alive=lambda: True) -> bool:
+    """Listens on the group (its own socket, LCM's small-message format parsed here) until
+    a GRIND_STATUS of each daemon in names came: their sockets are open.  False if not by
+    stop_at or once alive() is false."""
+    import select
+    sys.path.insert(0, str(lcmtypes_path(build)))
+    from grindmsg import daemon_status_t
+    s = _mcast_socket(listen=True)
+    seen: set[str] = set()
+    try:
+        while seen < names and time.monotonic() < stop_at and alive():
+            if not select.select([s], [], [], 0.05)[0]:
+                continue
+            d = s.recv(65536)
+            if d[:4] != b"LC02" or b"\0" not in d[8:72]:
+                continue
+            ch, _, payload = d[8:].partition(b"\0")
+            if ch == b"GRIND_STATUS":
+                try:
+                    m = daemon_status_t.decode(payload)
+                except (ValueError, struct.error):
+                    continue
+                seen.add(bytes(b & 0xFF for b in m.name).split(b"\0")[0].decode("ascii", "replace"))
+    finally:
+        s.close()
+    return seen >= names
+
+
+def _hostile(build: Path, rounds: int, seed: int, stop_at: float,
+             alive=lambda: True) -> dict:
+    """Sends rounds x (every kind of HOSTILE_KINDS on every channel) malformed datagrams to
+    the group, from its own socket (never through liblcm, whose reassembly the first kind
+    crashes): the crafted fragment of issue 12 (LC03, message size 1000, offset
+    0xFFFFFF00, fragment 0 of 2, 400 bytes), a well-formed message split into two
+    fragments, another magic, a channel without its NUL, an oversize datagram, a header
+    cut short, an empty or control-character channel, a payload cut short, and a payload
+    of the right size with another type's fingerprint.  None decodes to a message, so a
+    run must end as if undisturbed.  Returns what was sent ({kind: {channel: datagrams}})
+    and whether it was all sent while both daemons ran."""
+    sys.path.insert(0, str(lcmtypes_path(build)))
+    from grindmsg import (axis_state_t, daemon_status_t, process_force_t, run_control_t,
+                          surface_snapshot_t)
+    rng = np.random.default_rng(seed)
+    good = {"GRIND_AXIS_STATE": axis_state_t(), "GRIND_PROCESS_FORCE": process_force_t(),
+            "GRIND_STATUS": daemon_status_t(), "GRIND_RUN_CONTROL": run_control_t(),
+            "GRIND_SURFACE": surface_snapshot_t()}
+    other = {"GRIND_AXIS_STATE": "GRIND_PROCESS_FORCE", "GRIND_PROCESS_FORCE": "GRIND_AXIS_STATE",
+             "GRIND_STATUS": "GRIND_RUN_CONTROL", "GRIND_RUN_CONTROL": "GRIND_STATUS",
+             "GRIND_SURFACE": "GRIND_AXIS_STATE"}
+    sock = _mcast_socket()
+    sent: dict[str, dict[str, int]] = {k: {c: 0 for c in CHANNELS} for k in HOSTILE_KINDS}
+    seq = 1 << 30
+
+    def short(ch: str, body: bytes) -> bytes:
+        return struct.pack(">II", 0x4C433032, seq) + ch.encode() + b"\0" + body
+
+    def datagrams(kind: str, ch: str) -> list[bytes]:
+        payload = good[ch].encode()
+        c = ch.encode()
+        if kind == "crafted_fragment":
+            return [struct.pack(">IIIIHH", 0x4C433033, seq, 1000, 0xFFFFFF00, 0, 2) + c + b"\0"
+                    + rng.bytes(400)]
+        if kind == "fragments":
+            cut = len(payload) // 2
+            n = len(payload)
+            return [struct.pack(">IIIIHH", 0x4C433033, seq, n, 0, 0, 2) + c + b"\0" + payload[:cut],
+                    struct.pack(">IIIIHH", 0x4C433033, seq, n, cut, 1, 2) + payload[cut:]]
+        if kind == "bad_magic":
+            magic = [b"LC01", b"LC04", b"lc02", b"\0\0\0\0", b"\xed\xa1\xda\x01"]
+            return [magic[int(rng.integers(len(magic)))] + short(ch, payload)[4:]]
+        if kind == "no_terminator":
+            return [struct.pack(">II", 0x4C433032, seq) + c + b"X" * int(rng.integers(0, 200))]
+        if kind == "oversize":
+            return [short(ch, payload + rng.bytes(5000))]
+        if kind == "truncated":
+            return [short(ch, payload)[:int(rng.integers(0, 8))]]
+        if kind == "bad_channel":
+            bad = [b"", c[:3] + b"\x01" + c[4:], c + b"\x7f", c.replace(b"_", b"\xff", 1)]
+            return [struct.pack(">II", 0x4C433032, seq) + bad[int(rng.integers(len(bad)))]
+                    + b"\0" + payload]
+        if kind == "short_payload":
+            return [short(ch, payload[:int(rng.integers(0, len(payload)))])]
+        # other_fingerprint: the right size for ch, another type's fingerprint first
+        fp = good[other[ch]].encode()[:8]
+        return [short(ch, fp + payload[8:])]
+
+    done = True
+    try:
+        for _ in range(rounds):
+            for kind in HOSTILE_KINDS:
+                for ch in CHANNELS:
+                    if time.monotonic() > stop_at or not alive():
+                        done = False
+                        break
+                    for d in datagrams(kind, ch):
+                        sock.sendto(d, (LCM_GROUP, LCM_PORT))
+                        sent[kind][ch] += 1
+                        seq += 1
+                    time.sleep(0.0002)
+        done = done and alive()
+    finally:
+        sock.close()
+    return {"sent": sent, "all_while_running": done}
 
 
 def _start_canbus(build: Path, work: Path, env: dict) -> tuple[subprocess.Popen, str]:
@@ -256,11 +391,13 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
            hold_periods: int = 5, restart_in_stroke: int = -1,
            restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
            checkpoints: bool = True, restart_after: str = "", transport: str = "lcm",
-           can_fuzz: int = 0, log_fail: str = "") -> int:
+           can_fuzz: int = 0, hostile: int = 0, log_fail: str = "") -> int:
     """Runs in the namespace: process daemon, dynamics daemon, each with its own LCM event
     log (--log: DAEMON.lcmlog in work, a restarted process daemon's processd-1.lcmlog);
     writes run.json (with "logs": the files, per daemon, in the order written).
-    log_fail names a daemon whose log goes to /dev/full (every write fails:
+    hostile = N: once both daemons' statuses are on the group, N rounds of malformed
+    datagrams of every kind on every channel (_hostile; what was sent in run.json's
+    "hostile").  log_fail names a daemon whose log goes to /dev/full (every write fails:
     a test of the log's failure report).
     transport="can": a grind-canbus first, and both daemons with --transport can:URL
     (the per-step messages on it); can_fuzz hostile frame groups sent on that bus during
@@ -319,6 +456,13 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                  *(["--await-resume-s", "10"] if rt and (restart_in_stroke >= 0 or restart_after)
                    else []), *log_arg("grind-dynamicsd")], stdout=do,
                 stderr=subprocess.STDOUT, env=env)
+        if hostile:
+            running = lambda: all(p.poll() is None for p in procs.values())
+            ready = _wait_for_statuses(build, {"grind-processd", "grind-dynamicsd"},
+                                       t0 + min(timeout_s, 20), running)
+            report["hostile"] = (_hostile(build, hostile, 3, t0 + timeout_s, running) if ready
+                                 else {"sent": {}, "all_while_running": False,
+                                       "error": "no status of both daemons on the group"})
         if fuzz:
             report["fuzz_sent"] = _fuzz(build, fuzz, 1, t0 + timeout_s)
         if can_fuzz and hub is not None:
@@ -392,15 +536,17 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
         checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "",
-        transport: str = "lcm", can_fuzz: int = 0, log_fail: str = "") -> dict:
+        transport: str = "lcm", can_fuzz: int = 0, hostile: int = 0,
+        log_fail: str = "") -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
     returned without records or heights (the survivor's status says how it ended).
     conf_text replaces the run configuration written from cfg (e.g. another setpoint
     source: docs/cosim.md); cfg still gives the grid.  transport="can" carries the per-step
-    messages on a CAN bus (docs/cantransport.md), can_fuzz hostile frames on it; log_fail
-    a daemon whose log cannot be written (inside).  The daemons' logs are merged into work/cosim.lcmlog and
+    messages on a CAN bus (docs/cantransport.md), can_fuzz hostile frames on it; hostile
+    rounds of malformed datagrams on the group (_hostile), log_fail a daemon whose log
+    cannot be written (inside).  The daemons' logs are merged into work/cosim.lcmlog and
     checked (facts["log"]: check_log), whatever the end."""
     if mode not in ("lockstep", "realtime"):
         raise CosimError(f"mode {mode!r}: expected lockstep or realtime")
@@ -428,7 +574,7 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
             *([] if checkpoints else ["--no-checkpoints"]),
             "--transport", transport, "--can-fuzz", str(int(can_fuzz)),
-            "--log-fail", log_fail]
+            "--hostile", str(int(hostile)), "--log-fail", log_fail]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -825,12 +971,13 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--no-checkpoints", action="store_true")
     ap.add_argument("--transport", choices=TRANSPORTS, default="lcm")
     ap.add_argument("--can-fuzz", type=int, default=0)
+    ap.add_argument("--hostile", type=int, default=0)
     ap.add_argument("--log-fail", default="")
     a = ap.parse_args(argv)
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
                   tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after,
-                  a.transport, a.can_fuzz, a.log_fail)
+                  a.transport, a.can_fuzz, a.hostile, a.log_fail)
 
 
 if __name__ == "__main__":
