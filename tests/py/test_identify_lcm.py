@@ -294,3 +294,36 @@ def test_log_with_returns_between_strokes(tmp_path):
         w = steady.find_window(s.t_s, s.fn_N)
         assert np.median(s.table_speed_m_per_min[w.i0:w.i1]) == pytest.approx(20.0, rel=1e-6)
     assert len(log.strokes[0].t_s) > 2.5 * len(log.strokes[1].t_s)   # stroke 0 and its return
+
+
+def test_steps_not_contiguous_are_warned(runs, tmp_path, capsys):
+    # ./grind cosim's log holds every step (docs/cosim.md, "The log"); one that does not
+    # (another recorder, an edit, a cut) is read, with a warning naming how many steps lack
+    # an axis state or a force and the first of them.  The undisturbed log: no warning.
+    sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
+    from grindmsg import axis_state_t, process_force_t
+    rc, _res, err = fit(capsys, tmp_path / "fit0", runs / "b", runs / "a", runs / "c", runs / "d")
+    assert rc == 0 and "not contiguous" not in err, err
+    src = events(runs / "b" / "cosim.lcmlog")
+    steps = [axis_state_t.decode(e[3]).step for e in src if e[2] == "GRIND_AXIS_STATE"]
+    last = max(steps)
+    gone_axis, gone_force = set(range(0, 10)), set(range(500, 520))
+    keep = [e for e in src
+            if not (e[2] == "GRIND_AXIS_STATE" and axis_state_t.decode(e[3]).step in gone_axis)
+            and not (e[2] == "GRIND_PROCESS_FORCE"
+                     and process_force_t.decode(e[3]).step in gone_force)]
+    d = tmp_path / "b"
+    d.mkdir()
+    shutil.copy2(runs / "b" / "run.conf", d / "run.conf")
+    write_log(d / "cosim.lcmlog", keep)
+    rc, _res, err = fit(capsys, tmp_path / "fit1", d, runs / "a", runs / "c", runs / "d")
+    assert rc == 0, err
+    assert (f"the log's steps are not contiguous: 30 of steps 0..{last} lack an axis state or "
+            f"a process force (the first: step 0; 10 without an axis state, 20 without a "
+            f"force)") in err, err
+    # the run's own count beside the log (summary.json "steps") shows a missing tail too
+    (d / "summary.json").write_text(json.dumps({"steps": last + 1 + 250}))
+    rc, _res, err = fit(capsys, tmp_path / "fit2", d, runs / "a", runs / "c", runs / "d")
+    assert rc == 0, err
+    assert (f"not contiguous: 280 of steps 0..{last + 250} lack an axis state or a process "
+            f"force (the first: step 0; 260 without an axis state, 270 without a force)") in err, err

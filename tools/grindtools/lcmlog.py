@@ -172,6 +172,33 @@ def read_run_conf(path: Path) -> dict[str, float]:
             if rc.get("cfg." + name) is not None}
 
 
+def _steps_gap(path: Path, axis: set[int], force: set[int]) -> str | None:
+    """A warning when the log's steps are not contiguous: a lockstep log of ./grind cosim
+    holds an axis state and a process force for every step from 0 (to the run's last,
+    summary.json's "steps" when it lies beside the log); None when it does."""
+    have = axis & force
+    last = max(axis | force, default=-1)
+    total = last + 1
+    summ = path.parent / "summary.json"
+    if summ.is_file():
+        try:
+            import json
+            n = json.loads(summ.read_text(encoding="utf-8")).get("steps")
+            if isinstance(n, int) and n > 0:
+                total = max(total, n)
+        except (OSError, ValueError, AttributeError):
+            pass                                 # no usable summary: the log's own span
+    missing = total - len(have & set(range(total)))
+    if missing <= 0:
+        return None
+    first = next(s for s in range(total) if s not in have)
+    return (f"{path}: the log's steps are not contiguous: {missing} of steps 0..{total - 1} "
+            f"lack an axis state or a process force (the first: step {first}; "
+            f"{len(set(range(total)) - axis)} without an axis state, "
+            f"{len(set(range(total)) - force)} without a force): the passes are judged on "
+            "the steps present")
+
+
 @dataclass
 class Stroke:
     """One pass of the log as series (SI except the speeds, in the import's units)."""
@@ -359,6 +386,9 @@ def read(path: Path, dt_s: float | None = None) -> Log:
                             "missing from the log; the pass is judged on the rest")
         strokes.append(Stroke(p, sel * dt, fa[:, 0], fa[:, 1], v * 60.0,
                               om * 60.0 / (2 * math.pi), cut * 1e3, problem))
+    gap = _steps_gap(path, set(axis), set(force))
+    if gap:
+        warnings.append(gap)
     if only_axis:
         k = len(only_axis)
         warnings.append(f"{path}: {k} step{'s have' if k > 1 else ' has'} an axis state but no "
