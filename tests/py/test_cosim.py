@@ -262,6 +262,16 @@ def test_lockstep_equals_offline_bit_for_bit_and_log_reads_back(tmp_path):
     assert tiles_bad == 0 and tiles_ok == n_tiles, (tiles_ok, tiles_bad, n_tiles)
     assert out["status"]["grind-processd"]["surface_snapshots_sent"] == profiles.shape[0]
     assert out["log"]["complete"] and not out["log"]["problems"], out["log"]
+    # lcm-logplayer (Debian's 1.3.1) reads it whole: played onto LCM's file provider it
+    # gives the same events, in the same order
+    replayed = tmp_path / "replayed.lcmlog"
+    r = subprocess.run(["lcm-logplayer", "-s", "1000", "-l", f"file://{replayed}?mode=w",
+                        str(tmp_path / "work" / "cosim.lcmlog")], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    ours = [(e.channel, e.data) for e in lcm.EventLog(str(tmp_path / "work" / "cosim.lcmlog"), "r")]
+    played = [(e.channel, e.data) for e in lcm.EventLog(str(replayed), "r")]
+    assert len(played) == len(ours) == len(nums) and played == ours
 
 
 def test_the_log_is_complete_under_load(tmp_path):
