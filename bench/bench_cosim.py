@@ -161,7 +161,7 @@ def lockstep(build: Path, repeat: int, retries: int) -> list[dict]:
                         "tx_retransmit": facts["status"]["grind-dynamicsd"]["tx_retransmit"],
                         "rx_duplicate": facts["status"]["grind-processd"]["rx_duplicate"]})
             # the same on a 16 mm workpiece: the difference of the two is the step rate
-            # without the fixed cost of starting and stopping the logger and daemons
+            # without the fixed cost of starting and stopping the daemons
             fs, n = attempts(f"short lockstep cosim ({name})",
                              lambda: cosim_run(short, build, mode="lockstep", timeout_s=300),
                              retries)
