@@ -294,3 +294,43 @@ def test_log_with_returns_between_strokes(tmp_path):
         w = steady.find_window(s.t_s, s.fn_N)
         assert np.median(s.table_speed_m_per_min[w.i0:w.i1]) == pytest.approx(20.0, rel=1e-6)
     assert len(log.strokes[0].t_s) > 2.5 * len(log.strokes[1].t_s)   # stroke 0 and its return
+
+
+def test_a_flipped_segment_start_is_no_phantom_pass(runs, tmp_path, capsys):
+    # bit flips that keep segment_start valid (0 <= it <= step) but name no real segment:
+    # one axis state claims segment 255, one force segment 768 (a bit-flipped log gave
+    # such phantom passes); the fit is the undisturbed log's, and the drop is named
+    sys.path.insert(0, str(BUILD / "lcmtypes" / "python"))
+    from grindmsg import axis_state_t, process_force_t
+    evs = events(runs / "b" / "cosim.lcmlog")
+    ia = next(i for i, e in enumerate(evs) if e[2] == "GRIND_AXIS_STATE"
+              and axis_state_t.decode(e[3]).step > 1000)
+    a = axis_state_t.decode(evs[ia][3])
+    a.segment_start = 255
+    iforce = next(i for i, e in enumerate(evs) if e[2] == "GRIND_PROCESS_FORCE"
+                  and process_force_t.decode(e[3]).step > 1000)
+    f = process_force_t.decode(evs[iforce][3])
+    f.segment_start = 768
+    evs[ia] = evs[ia][:3] + (a.encode(),)
+    evs[iforce] = evs[iforce][:3] + (f.encode(),)
+    d = tmp_path / "b"
+    d.mkdir()
+    shutil.copy2(runs / "b" / "run.conf", d / "run.conf")
+    write_log(d / "cosim.lcmlog", evs)
+    rc, res, err = fit(capsys, tmp_path / "fit", d, runs / "a", runs / "c", runs / "d")
+    rc0, res0, _ = fit(capsys, tmp_path / "fit0", runs / "b", runs / "a", runs / "c", runs / "d")
+    assert rc == rc0 == 0, err
+    assert "2 events name a segment no other event confirms" in err
+    assert res["passes_used"] == res0["passes_used"] and not res["left_out"]
+    assert sorted(p["pass"] for p in res["passes"]) == sorted(p["pass"] for p in res0["passes"])
+
+
+def test_a_file_cannot_drive_the_terminal(tmp_path, capsys):
+    # a CSV whose header holds an escape sequence and a bell: shown escaped, never raw
+    bad = tmp_path / "esc.csv"
+    bad.write_bytes(b"a\x1b[31m,b\x07\xff\n1,2\n")
+    rc, out, err = identify(capsys, str(bad), "--machine-stiffness-N-per-um", "inf",
+                            "--out", str(tmp_path / "fit"))
+    assert rc != 0
+    assert "\x1b" not in err + out and "\x07" not in err + out
+    assert "a\\x1b[31m" in err and "b\\x07\\ufffd" in err, err

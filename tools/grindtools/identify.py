@@ -185,6 +185,21 @@ class Report:
         self.warnings.append(msg)
 
 
+def shown(s: object, limit: int = 0) -> str:
+    """s as it may go to a terminal: what is not printable (escape sequences, control
+    characters, bytes that were not UTF-8) as \\x.. escapes, at most limit characters (0:
+    all), so that a file's bytes cannot drive the user's terminal."""
+    out = []
+    for ch in str(s):
+        if ch.isprintable() and ch != "\ufffd":
+            out.append(ch)
+        else:
+            out.append("\\ufffd" if ch == "\ufffd" else f"\\x{ord(ch):02x}" if ord(ch) < 256
+                       else f"\\u{ord(ch):04x}")
+    t = "".join(out)
+    return t if not limit or len(t) <= limit else t[:limit] + f"... ({len(t)} characters)"
+
+
 def _read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...],
                 text_cols: tuple[str, ...] = ("pass",)):
     """A CSV with a header: returns (columns dict of lists, problems list of
@@ -201,7 +216,7 @@ def _read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...]
     missing = [c for c in required if c not in header]
     if missing:
         raise IdentifyError(f"{path}: missing column{'s' if len(missing) > 1 else ''} "
-                            f"{', '.join(missing)}; the header has: {', '.join(header)}; "
+                            f"{', '.join(missing)}; the header has: {shown(', '.join(header), 200)}; "
                             f"required are: {', '.join(required)} (docs/identify.md)")
     want = [c for c in required + optional if c in header]
     idx = {c: header.index(c) for c in want}
@@ -828,7 +843,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         rep = e.args[1] if len(e.args) > 1 else None
         if rep:
             _print_problems(rep)
-        print(f"grind identify: error: {e.args[0]}; nothing written", file=sys.stderr)
+        print(f"grind identify: error: {shown(e.args[0])}; nothing written", file=sys.stderr)
         return 1
     _print_problems_dict(res)
     if not args.quiet:
@@ -842,9 +857,10 @@ def _print_problems(rep: Report) -> None:
 
 def _print_problems_dict(res: dict) -> None:
     for w in res["warnings"]:
-        print(f"grind identify: warning: {w}", file=sys.stderr)
+        print(f"grind identify: warning: {shown(w)}", file=sys.stderr)
     for lo in res["left_out"]:
-        print(f"grind identify: left out: pass {lo['pass']} ({lo['source']}): {lo['reason']}",
+        print(f"grind identify: left out: pass {shown(lo['pass'], 60)} ({shown(lo['source'])}): "
+              f"{shown(lo['reason'])}",
               file=sys.stderr)
 
 
@@ -854,7 +870,7 @@ def _print_result(res: dict, out: str) -> None:
     for p in res["passes"]:
         w = p["window"]
         flag = "  OUTLIER" if p["outlier"] else ""
-        print(f"{p['pass']:<24} {w['t0_s']:8.4f}-{w['t1_s']:<8.4f} {p['fn_mean_N']:9.2f} "
+        print(f"{shown(p['pass'], 24):<24} {w['t0_s']:8.4f}-{w['t1_s']:<8.4f} {p['fn_mean_N']:9.2f} "
               f"{p['ft_mean_N']:9.2f} {p['actual_infeed_mm'] * 1e3:8.3f} "
               f"{100 * p['ln_fn']:7.2f} {100 * p['ln_ft']:7.2f}{flag}")
     c = int(round(100 * res["confidence"]))
@@ -865,7 +881,7 @@ def _print_result(res: dict, out: str) -> None:
         print(f"  {k:<12} = {res[k]:.6g}{unit}  (se {res[f'se_{k}']:.3g}; {c} % CI "
               f"{lo:.6g} .. {hi:.6g})")
     if res["outliers"]:
-        print(f"  outliers (|z| > threshold): {', '.join(res['outliers'])}")
+        print(f"  outliers (|z| > threshold): {shown(', '.join(res['outliers']), 400)}")
     if res["nominal_infeed_fit"]:
         nf = res["nominal_infeed_fit"]
         sh = nf["shift_in_se"]

@@ -254,6 +254,24 @@ def read(path: Path, dt_s: float | None = None) -> Log:
             continue
         pass_of_event[num] = m.segment_start
         store.setdefault(m.step, row)            # a re-sent step: the first is kept
+    # A segment is real when its first step's own events name it, or when at least three
+    # steps carry it (its first step's events lost): a bit flipped in segment_start makes
+    # one step claim a segment nothing else confirms (a phantom pass): dropped, counted.
+    support: dict[int, int] = {}
+    for store in (axis, force):
+        for k, r in store.items():
+            support[r[0]] = support.get(r[0], 0) + 1
+    real = {seg for seg, n in support.items()
+            if n >= 3 or axis.get(seg, (None,))[0] == seg or force.get(seg, (None,))[0] == seg}
+    phantom = 0
+    for ch, store in ((AXIS, axis), (FORCE, force)):
+        for k in [k for k, r in store.items() if r[0] not in real]:
+            del store[k]
+            phantom += 1
+    if phantom:
+        pass_of_event = {e: seg for e, seg in pass_of_event.items() if seg in real}
+        warnings.append(f"{path}: {phantom} events name a segment no other event confirms (a "
+                        "corrupted segment_start): dropped")
     # Segments by their first step -> strokes 0, 1, ... in order.
     rank = {seg: i for i, seg in enumerate(sorted({r[0] for r in axis.values()}
                                                   | {r[0] for r in force.values()}))}
