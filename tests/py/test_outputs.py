@@ -88,3 +88,25 @@ def test_read_only_folder_refused_before_the_run(tmp_path, mounts):
     mounts.append(fs)
     r = grind_cli("sim", "--out", str(fs / "r"), *SHORT)
     assert r.returncode == 2 and "read-only" in r.stderr and str(fs) in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGINT"])
+def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
+    import signal
+    import sys
+    import time
+    from conftest import ROOT
+    out = tmp_path / "r"
+    assert grind_cli("sim", "--out", str(out), *SHORT).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    p = subprocess.Popen([sys.executable, "-m", "grindtools", "sim", "--out", str(out),
+                          "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210",
+                          "--quiet"], env={"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"},
+                         stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    time.sleep(2.0)                      # in the simulation (a full pass takes longer)
+    assert p.poll() is None
+    p.send_signal(getattr(signal, sig))
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    assert {q.name: q.read_bytes() for q in out.iterdir()} == before
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["r"]      # nothing hidden left

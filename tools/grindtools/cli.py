@@ -193,6 +193,20 @@ def cmd_effects(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupt_on_signals() -> None:
+    """SIGTERM and SIGHUP interrupt a command as Ctrl-C does (KeyboardInterrupt), so that
+    its clean-up runs: staging folders removed, children stopped, an earlier result kept."""
+    import signal
+
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            signal.signal(s, raise_interrupt)
+        except (ValueError, OSError):   # not the main thread: leave it
+            pass
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -211,6 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     from .gap import make as gapmake
     gapmake.register(sub)
     args = ap.parse_args(argv)
+    _interrupt_on_signals()
     try:
         return args.func(args)
     except cfgmod.ConfigError as e:
@@ -219,6 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     except RuntimeError as e:  # native.GrindError: the library refused a value
         print(f"grind {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"grind {args.command}: interrupted; nothing was written", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        why = f" ({e.args[0]})" if e.args else ""
+        print(f"grind {args.command}: interrupted{why}; nothing was written, an earlier result "
+              "in --out is untouched", file=sys.stderr)
         return 130

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import struct
 import tempfile
 from pathlib import Path
@@ -113,13 +114,19 @@ def staged(dest: Path, write: Callable[[Path], None], owns: tuple[str, ...] | No
             return
         (tmp / MARKER).write_text("a libgrind result: a later run with this --out replaces "
                                   "this folder whole\n")
-        if dest.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
-            os.replace(dest, old / "result")
+        # the swap is not interrupted half way (SIGINT/SIGTERM/SIGHUP wait for its end)
+        sigs = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+        was = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+        old = None
+        try:
+            if dest.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
+                os.replace(dest, old / "result")
             os.replace(tmp, dest)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, was)
+        if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, dest)
     except OSError as e:
         where = e.filename or dest
         raise OutputError(f"cannot write the results to {dest}: {e.strerror} ({where}); an "
