@@ -42,3 +42,13 @@ void grind_filter_apply(const grind_model* m, grind_state* s) {
   y->contact_deflection_m += a * (x->contact_deflection_m - y->contact_deflection_m);
   y->engaged_cells = x->engaged_cells; /* a count, not a signal */
 }
+
+void grind_lowpass1(const double* x, double* y, int64_t n, double alpha, double* state) {
+  const double keep = 1.0 - alpha;
+  double v = *state;
+  for (int64_t k = 0; k < n; k++) {
+    v = alpha * x[k] + keep * v;
+    y[k] = v;
+  }
+  *state = v;
+}

@@ -109,8 +109,28 @@ static void test_step_response(double tau_s) {
   grind_state_free(s);
 }
 
+/* grind_lowpass1: a unit step from rest is 1 - (1 - alpha)^(k+1) (the recurrence's closed
+ * form); two blocks with the state carried equal one. */
+static void test_lowpass1(void) {
+  enum { N = 2000 };
+  static double x[N], y[N], y2[N];
+  const double alpha = -expm1(-2 * M_PI * 40.0 * 120e-6);
+  for (int k = 0; k < N; k++) x[k] = 1.0;
+  double st = 0;
+  grind_lowpass1(x, y, N, alpha, &st);
+  double worst = 0;
+  for (int k = 0; k < N; k++) worst = fmax(worst, fabs(y[k] - (1 - pow(1 - alpha, k + 1))));
+  CHECK(worst < 1e-13);
+  CHECK(st == y[N - 1]);
+  double s2 = 0;
+  grind_lowpass1(x, y2, 700, alpha, &s2);
+  grind_lowpass1(x + 700, y2 + 700, N - 700, alpha, &s2);
+  for (int k = 0; k < N; k++) CHECK(y2[k] == y[k]);
+}
+
 int main(void) {
   test_tau_eq11();
+  test_lowpass1();
   const cut_case k1 = {0.01, 5, 1322}, k2 = {0.02, 20, 1490};
   double tau40 = 0, ratio = 0;
   CHECK(grind_filter_tau_eq11(fixture_vw(&k1), 1e-5, 40, 10, &tau40, &ratio) == GRIND_OK);

@@ -112,6 +112,17 @@ REC_COLS = ["t_s", "y_m", "z_m", "fn_N", "ft_N", "fx_N", "fy_N", "fz_N", "torque
             "disp_y_m", "disp_z_m"]
 
 
+def lowpass1(x: np.ndarray, alpha: float, state: float) -> tuple[np.ndarray, float]:
+    """grind_lowpass1 over x from state: (y, the state after it)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.empty_like(x)
+    st = C.c_double(state)
+    dp = C.POINTER(C.c_double)
+    lib().grind_lowpass1(x.ctypes.data_as(dp), y.ctypes.data_as(dp),
+                         len(x), alpha, C.byref(st))
+    return y, st.value
+
+
 def _find_library() -> Path:
     env = os.environ.get("GRIND_LIB")
     candidates = [Path(env)] if env else []
@@ -141,6 +152,8 @@ def _load() -> C.CDLL:
         "grind_step": (C.c_int, [P(Model), P(State), P(Pose)]),
         "grind_filter_tau_eq11": (C.c_int, [C.c_double, C.c_double, C.c_double, C.c_double,
                                             P(C.c_double), P(C.c_double)]),
+        "grind_lowpass1": (None, [P(C.c_double), P(C.c_double), C.c_int64, C.c_double,
+                                  P(C.c_double)]),
         "grind_zbuffer_rebase": (None, [P(Model), P(State), C.c_double]),
         "grind_zbuffer_heights": (None, [P(Model), P(State), P(C.c_double)]),
         "grind_zbuffer_removed_volume": (C.c_double, [P(Model), P(State)]),

@@ -12,14 +12,35 @@ import numpy as np  # noqa: E402
 
 from . import native  # noqa: E402
 
+PICTURE_COLS = 1600   # Y samples a surface picture keeps: more than the axes' pixels
+
+
+def reduced(a: np.ndarray, cols: int = PICTURE_COLS) -> np.ndarray:
+    """a (X by Y) with Y reduced to at most cols columns by means of k consecutive ones
+    (the picture is about 1,100 pixels wide; the files keep the full resolution); the
+    last ny mod k columns (under k dy) are left out of the picture."""
+    ny = a.shape[1]
+    k = -(-ny // cols)
+    if k <= 1:
+        return a
+    n = ny // k
+    return a[:, :n * k].reshape(a.shape[0], n, k).mean(axis=2)
+
+
+def _shown_ny(ny: int, cols: int = PICTURE_COLS) -> int:
+    """How many of ny columns reduced() keeps."""
+    k = -(-ny // cols)
+    return ny if k <= 1 else (ny // k) * k
+
 
 def surface_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
     """Height map in um relative to the original top face: Y (feed) across, X (traverse) up."""
     nx, ny = heights_m.shape
-    z_um = heights_m * 1e6
+    z_um = reduced(heights_m) * 1e6
+    lo, hi = heights_m.min() * 1e6, heights_m.max() * 1e6   # the full surface's scale
     fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
     im = ax.imshow(z_um, origin="lower", aspect="auto", cmap="viridis", interpolation="antialiased",
-                   extent=(0, ny * dy_m * 1e3, 0, nx * dx_m * 1e3))
+                   extent=(0, _shown_ny(ny) * dy_m * 1e3, 0, nx * dx_m * 1e3), vmin=lo, vmax=hi)
     ax.set_xlabel("Y, table feed (mm)")
     ax.set_ylabel("X, traverse (mm)")
     ax.set_title(title)
@@ -65,23 +86,32 @@ def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: flo
         heights_m = np.repeat(heights_m, 2, axis=0)
         dx_m = width_m / 2
         nx = 2
+    # remove the best plane so that the relief shows waviness, not the infeed: the least
+    # squares plane over the full regular grid in closed form (x and y are uncorrelated
+    # there, so each slope is its own covariance ratio), then the picture's reduced grid
+    x = (np.arange(nx) - (nx - 1) / 2) * dx_m
+    y = (np.arange(ny) - (ny - 1) / 2) * dy_m
     z = heights_m * 1e6
-    # remove the best plane so that the relief shows waviness, not the infeed
-    X, Y = np.meshgrid(np.arange(nx) * dx_m, np.arange(ny) * dy_m, indexing="ij")
-    A = np.column_stack([np.ones(z.size), X.ravel(), Y.ravel()])
-    coef, *_ = np.linalg.lstsq(A, z.ravel(), rcond=None)
-    dev = z - (A @ coef).reshape(z.shape)
+    zm = z.mean()
+    bx = (z.mean(axis=1) @ x) / (x @ x) if nx > 1 else 0.0
+    by = (z.mean(axis=0) @ y) / (y @ y) if ny > 1 else 0.0
+    dmin = (z - (zm + bx * x[:, None] + by * y[None, :])).min()
+    dmax = (z - (zm + bx * x[:, None] + by * y[None, :])).max()
+    zr = reduced(z)
+    yr = reduced(y[None, :])[0]
+    dev = zr - (zm + bx * x[:, None] + by * yr[None, :])
+    dyr = dy_m * _shown_ny(ny) / zr.shape[1]
     ls = LightSource(azdeg=315, altdeg=35)
     lo, hi = np.percentile(dev, [2, 98])  # edges (entry, exit dig-in) must not set the scale
     shaded = ls.shade(np.clip(dev, lo, hi).T, cmap=plt.get_cmap("copper"), vmin=lo, vmax=hi,
-                      vert_exag=2e3 * dy_m / 1e-5, blend_mode="soft", dx=dy_m * 1e6,
+                      vert_exag=2e3 * dyr / 1e-5, blend_mode="soft", dx=dyr * 1e6,
                       dy=dx_m * 1e6)
     fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
     ax.imshow(np.transpose(shaded, (1, 0, 2)), origin="lower", aspect="auto",
-              extent=(0, ny * dy_m * 1e3, 0, width_m * 1e3))
+              extent=(0, _shown_ny(ny) * dy_m * 1e3, 0, width_m * 1e3))
     ax.set_xlabel("Y, table feed (mm)")
     ax.set_ylabel("X, traverse (mm)")
-    ax.set_title(title + f"  (deviation from plane: {dev.min():.2f} .. {dev.max():.2f} um)")
+    ax.set_title(title + f"  (deviation from plane: {dmin:.2f} .. {dmax:.2f} um)")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -118,7 +118,7 @@ class Recorder:
     def __init__(self, cfg: Config, si: dict, tau: float):
         self.cfg, self.si, self.tau = cfg, si, tau
         self.alpha = -math.expm1(-2 * math.pi * cfg["view"]["lowpass_hz"] * si["dt_s"])
-        self.zi = {"fn_raw_N": np.zeros(1), "ft_raw_N": np.zeros(1)}
+        self.zi = {"fn_raw_N": 0.0, "ft_raw_N": 0.0}
         self.blocks: list[np.ndarray] = []
         self.passes: list[PassResult] = []
 
@@ -151,11 +151,10 @@ class Recorder:
         pr.return_steps += n
 
     def _views(self, rows: np.ndarray) -> list[np.ndarray]:
-        from scipy.signal import lfilter
         views = []
-        for name in ("fn_raw_N", "ft_raw_N"):
-            v, self.zi[name] = lfilter([self.alpha], [1.0, self.alpha - 1.0],
-                                       rows[:, native.REC_COLS.index(name)], zi=self.zi[name])
+        for name in ("fn_raw_N", "ft_raw_N"):   # in C: no per-step Python
+            v, self.zi[name] = native.lowpass1(rows[:, native.REC_COLS.index(name)],
+                                               self.alpha, self.zi[name])
             views.append(v)
         return views
 

@@ -105,6 +105,12 @@ GRIND_API int grind_filter_tau_eq11(double table_speed_m_per_s, double dy_m,
                                     double keep_hz, double min_ratio,
                                     double* tau_s, double* ratio);
 
+/* A first-order low-pass over a series, y[k] = alpha x[k] + (1 - alpha) y[k-1], from
+ * *state (y[-1]; left at y[n-1] for the next block): the tools' view of the forces (the
+ * paper's §4.2 low-pass, alpha = 1 - exp(-2 pi f dt)).  x and y may be the same array. */
+GRIND_API void grind_lowpass1(const double* x, double* y, int64_t n, double alpha,
+                              double* state);
+
 /* ------------------------------------------------------------------------------------ */
 /* Model (constant during a run)                                                         */
 /* ------------------------------------------------------------------------------------ */

@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy import ndimage, signal
 
 from .dataset import Dataset, masks, robust_sd, span
 
@@ -50,6 +49,7 @@ class Fir:
     daq_rate_hz: float
 
     def coefficients(self) -> np.ndarray:
+        from scipy import signal   # here: scipy costs a second to import
         return signal.firwin(self.taps, self.cutoff_hz, window=self.window, fs=self.daq_rate_hz)
 
     def amplitude(self, f_hz) -> np.ndarray:
@@ -57,6 +57,7 @@ class Fir:
         M = (taps - 1)/2: a sinusoid of frequency f comes out as A(f) times itself."""
         h = self.coefficients()
         f = np.atleast_1d(np.asarray(f_hz, float))
+        from scipy import signal
         _, H = signal.freqz(h, worN=f, fs=self.daq_rate_hz)
         M = (self.taps - 1) / 2
         return np.real(H * np.exp(2j * np.pi * f * M / self.daq_rate_hz))
@@ -121,6 +122,7 @@ def _sampling(sampling_meta: dict) -> dict:
 def _centred_fir(x: np.ndarray, h: np.ndarray) -> np.ndarray:
     """x (n, k) through the symmetric FIR h, centred (zero delay); x is already padded by
     M = (len(h) - 1)/2 samples at each end, so the result has n - 2M rows."""
+    from scipy import signal
     return signal.fftconvolve(x, h[:, None], mode="valid", axes=0)
 
 
@@ -359,6 +361,7 @@ def despike(t: np.ndarray, x: np.ndarray, k: float = SPIKE_K, window: int = SPIK
             max_samples: int = SPIKE_MAX_SAMPLES) -> tuple[np.ndarray, list[Spike], np.ndarray]:
     """(x with its spikes replaced, the spikes, the mask of replaced samples)."""
     x = np.asarray(x, float)
+    from scipy import ndimage
     med = ndimage.median_filter(x, size=window, mode="mirror")
     r = x - med
     scale = 1.4826 * ndimage.median_filter(np.abs(r), size=scale_window, mode="mirror")
