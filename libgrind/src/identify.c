@@ -23,10 +23,12 @@
 #include "linalg.h"
 
 #define NPAR 3
-/* The smallest residual scale (log units, i.e. a relative force error of 1e-9) that
- * standardised residuals and robust weights are measured against: an exact fit to
- * rounding then flags nothing and weighs every row fully. */
-#define SCALE_FLOOR 1e-9
+/* The smallest residual scale (log units, i.e. a relative force error of 1 ppm, far below
+ * any dynamometer's noise) that standardised residuals and robust weights are measured
+ * against: a fit exact to the simulator's rounding then flags nothing and weighs every row
+ * fully, in every build (an unoptimised or sanitizer build rounds differently: with a
+ * floor of 1e-9 its noise-free residuals of a few 1e-9 made a dozen rows outliers). */
+#define SCALE_FLOOR 1e-6
 
 /* ---- Student's t quantile ------------------------------------------------------------ */
 

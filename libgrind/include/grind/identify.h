@@ -113,7 +113,8 @@ typedef struct grind_id_result {
  * at each iteration as 1.4826 median|r|; the covariance is the weighted least squares one
  * at the final weights, sigma^2 (M^T W M)^-1 with sigma^2 = sum w r^2 / dof.
  * Standardised residuals: OLS r / (sigma sqrt(1 - h_ii)) (h_ii the leverage); robust
- * r / scale.  When the fit is exact to rounding (sigma below 1e-9) they are 0.
+ * r / scale, the scale floored at 1e-6 (log units: a relative force error of 1 ppm), so a
+ * fit exact to rounding flags nothing in any build.
  *
  * resid (npasses entries) may be NULL.  Returns GRIND_OK, or GRIND_EINVAL with a message
  * in err naming the pass (0-based index) and the value: fewer than 3 passes, a force,
