@@ -205,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     gapcli.register(sub)
     from .gap import make as gapmake
     gapmake.register(sub)
+    from .cnc import cli as cnccli
+    cnccli.register(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)
