@@ -271,13 +271,15 @@ class Master:
                               f"({text}), error register {rec['register']}, data {rec['data']}",
                               rec))
         if entry.code != 0:
-            self.fault(f"EMCY {rec['code']} ({text}) from {self.name(i)}", i)
+            self.fault(f"EMCY {rec['code']} ({text}) from {self.name(i)}", i, announce=False)
 
-    def fault(self, cause: str, node: int = -1) -> None:
-        """Records a fault (the first cause is kept) and wakes the main thread."""
+    def fault(self, cause: str, node: int = -1, announce: bool = True) -> None:
+        """Records a fault (the first cause is kept) and wakes the main thread; announce:
+        print it (an EMCY is printed as itself)."""
         if self.fault_cause is None:
             self.fault_cause = cause
-        self.events.put(Event(time.monotonic(), "fault", node, cause))
+        if announce:
+            self.events.put(Event(time.monotonic(), "fault", node, cause))
         self.fault_event.set()
 
     # -- boot and configuration ---------------------------------------------------------

@@ -116,10 +116,14 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
         if fault is None:
             _settle(m)
             m.disable()
+            m.release()
         else:
             log(f"cnc: stopping: {fault}")
             m.quick_stop()
-        m.release()
+            try:
+                m.release()
+            except CncError as e:      # a drive that is gone cannot be released
+                log(f"cnc: {e}")
     except KeyboardInterrupt:
         fault = "interrupted"
         if m.cycler is not None and m.armed:
