@@ -183,6 +183,30 @@ def test_same_setpoints_in_both_clocks(tmp_path):
     assert abs(wall["sync_interval_ms"]["p50"] - 2.0) < 0.2
 
 
+def test_compact_pdos(bus, tmp_path):
+    """--pdos compact: TPDO1 statusword + position actual (spindle: velocity actual),
+    TPDO2 off; the feedback is still the increments sent."""
+    prog = tmp_path / "short.nc"
+    prog.write_text(SHORT)
+    s = run(prog, bus.url, tmp_path / "out", clock="drives", pdos="compact", progress=False)
+    assert s["ok"] and s["timing"]["tpdo_missing"] == 0
+    r = Reader(bus)
+    try:
+        for a, node in r.nodes.items():
+            sdo = node.sdo
+            second = 0x606C0020 if a == "spindle" else 0x60640020
+            assert (sdo[0x1A00][0].raw, sdo[0x1A00][1].raw, sdo[0x1A00][2].raw) == \
+                (2, 0x60410010, second)
+            assert sdo[0x1800][2].raw == 1 and sdo[0x1801][1].raw & (1 << 31)
+    finally:
+        r.close()
+    t = rows(tmp_path / "out" / "trajectory.csv")
+    assert len(t) == s["cycles"]
+    for r_ in t:
+        assert [r_[f"{a}_fb_inc"] for a in "xyz"] == [r_[f"{a}_inc"] for a in "xyz"], r_["k"]
+        assert r_["spindle_fb_inc_s"] == r_["spindle_inc_s"], r_["k"]
+
+
 def _sdo_write_u16(b: can.BusABC, nid: int, index: int, sub: int, value: int) -> bytes:
     """An expedited SDO download of 2 bytes, by hand (CiA 301): 0x2B, index, sub, data."""
     b.send(can.Message(arbitration_id=0x600 + nid, is_extended_id=False,

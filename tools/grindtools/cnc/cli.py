@@ -46,6 +46,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout-s", type=float, metavar="S",
                    help="how long a drive may stay silent (drives clock: per SYNC, default "
                         "5; wall clock: default 0.5)")
+    p.add_argument("--pdos", choices=("standard", "compact"), default="standard",
+                   help="cyclic TPDOs: standard (TPDO1 statusword + mode, TPDO2 position + "
+                        "velocity: 1091 bits a cycle) or compact (TPDO1 statusword + position, "
+                        "spindle velocity: 743 bits, fits 1 ms at 1 Mbit/s); docs/cnc.md")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                   help="run the emulator's threads SCHED_FIFO at priority P (root; 0: off, the "
+                        "default): a tenth of the SYNC jitter on a loaded machine (docs/cnc.md)")
     p.add_argument("--ids", default="1,2,3,4", metavar="X,Y,Z,S",
                    help="the drives' node ids (default 1,2,3,4)")
     p.add_argument("--eds", metavar="FILE", help="the drives' EDS (default daemons/canopen/grind-drive.eds)")
@@ -84,7 +91,8 @@ def cmd_cnc(args: argparse.Namespace) -> int:
         ids = tuple(int(x) for x in _floats(args.ids, 4, "--ids"))
         s = run(args.programme, args.bus, args.out, period_ms=args.period_ms, clock=args.clock,
                 limits_path=args.limits, timeout_s=args.timeout_s, ids=ids,
-                eds=args.eds or EDS, progress=False if args.quiet else None)
+                eds=args.eds or EDS, progress=False if args.quiet else None, pdos=args.pdos,
+                rt_priority=args.rt_priority)
     except ProgrammeError as e:
         print(f"grind cnc: refused: {e}", file=sys.stderr)
         return 2

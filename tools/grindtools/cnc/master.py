@@ -70,6 +70,13 @@ EMCY_TEXT = {
 }
 
 
+# The cyclic PDO layouts (docs/cnc.md, "Bus load"): standard = the drives' defaults
+# (TPDO1 statusword + mode display, TPDO2 position + velocity actual: 13 frames, 1091 bits
+# a cycle); compact = TPDO1 statusword + position actual (spindle: velocity actual), TPDO2
+# off (9 frames, 743 bits): what fits a 1 ms cycle on a 1 Mbit/s bus.
+PDO_LAYOUTS = ("standard", "compact")
+
+
 def bus_kwargs(url: str) -> dict:
     """python-can arguments for a bus URL as the daemons' CAN layer spells it (docs/can.md):
     socketcand:HOST:PORT/BUS (grind-canbus or a real socketcand) or socketcan:IFNAME."""
@@ -120,9 +127,15 @@ class Master:
     run.py strings these together; tests call them one by one."""
 
     def __init__(self, url: str, period_s: float, clock: str, limits, *,
-                 ids=DEFAULT_IDS, eds: str | Path = EDS, timeout_s: float | None = None):
+                 ids=DEFAULT_IDS, eds: str | Path = EDS, timeout_s: float | None = None,
+                 pdos: str = "standard"):
         if clock not in ("wall", "drives"):
             raise CncError(f"--clock {clock}: 'wall' or 'drives'")
+        if pdos not in PDO_LAYOUTS:
+            raise CncError(f"--pdos {pdos}: one of {', '.join(PDO_LAYOUTS)}")
+        self.pdos = pdos
+        # the TPDOs every node sends at each SYNC (standard: 1 and 2; compact: 1)
+        self.tpdos = (1, 2) if pdos == "standard" else (1,)
         if len(ids) != 4 or len(set(ids)) != 4 or not all(1 <= i <= 127 for i in ids):
             raise CncError(f"node ids {ids}: four distinct ids 1..127 (X, Y, Z, spindle)")
         if limits.drives.master_id in ids:
@@ -143,11 +156,10 @@ class Master:
         self.fault_event = threading.Event()
         self.armed = False                      # drives enabled: faults count
         self.configured: dict = {}
-        # streams: 2 i = node i's TPDO1, 2 i + 1 its TPDO2
-        self.arrivals: list[list[float]] = [[] for _ in range(8)]
+        # streams: node i's TPDOs, i * len(tpdos) + j for its j-th
+        self.arrivals: list[list[float]] = [[] for _ in range(4 * len(self.tpdos))]
         self.sw: list[list[int]] = [[] for _ in range(4)]
         self.fb: list[list[int]] = [[] for _ in range(4)]     # position (spindle: velocity)
-        self.vel: list[list[int]] = [[] for _ in range(4)]
         self.bad_tpdo = 0
         self.hb_last = [0.0] * 4
         self.hb_state = [-1] * 4
@@ -180,7 +192,8 @@ class Master:
             self.network.add_node(node)
             node.emcy.add_callback(partial(self._on_emcy, i))
             self.network.subscribe(0x180 + nid, partial(self._on_tpdo1, i))
-            self.network.subscribe(0x280 + nid, partial(self._on_tpdo2, i))
+            if 2 in self.tpdos:
+                self.network.subscribe(0x280 + nid, partial(self._on_tpdo2, i))
             self.network.subscribe(0x700 + nid, partial(self._on_heartbeat, i))
             self.nodes.append(node)
         self._hb_thread = threading.Thread(target=self._heartbeat, name="cnc-heartbeat",
@@ -218,12 +231,17 @@ class Master:
             self._hb_stop.wait(max(0.0, nxt - time.monotonic()))
 
     def _on_tpdo1(self, i: int, can_id: int, data: bytearray, ts: float) -> None:
+        """TPDO1: statusword and mode display (standard), or statusword and the actual
+        value, position (spindle: velocity), compact."""
         t = time.monotonic()
-        if len(data) != 3:
+        compact = len(self.tpdos) == 1
+        if len(data) != (6 if compact else 3):
             self.bad_tpdo += 1
             return
         sw = data[0] | data[1] << 8
-        self.arrivals[2 * i].append(t)
+        if compact:
+            self.fb[i].append(struct.unpack_from("<i", data, 2)[0])
+        self.arrivals[len(self.tpdos) * i].append(t)
         self.sw[i].append(sw)
         if self.armed:
             fault = any(sw & m == v for m, v in SW_FAULT)
@@ -246,7 +264,6 @@ class Master:
         pos, vel = struct.unpack_from("<ii", data)
         self.arrivals[2 * i + 1].append(t)
         self.fb[i].append(vel if i == SPINDLE else pos)
-        self.vel[i].append(vel)
         self._check_wait()
 
     def _check_wait(self) -> None:
@@ -264,7 +281,7 @@ class Master:
         text = EMCY_TEXT.get(entry.code) or entry.get_desc() or "?"
         rec = {"node": self.ids[i], "axis": AXES[i], "code": f"0x{entry.code:04X}",
                "register": f"0x{entry.register:02X}", "data": bytes(entry.data).hex(),
-               "text": text, "sync": len(self.arrivals[2 * i]) - 1,
+               "text": text, "sync": len(self.sw[i]) - 1,
                "t_mono": t}
         self.emcys.append(rec)
         self.events.put(Event(t, "emcy", i, f"EMCY {self.name(i)}: code {rec['code']} "
@@ -359,15 +376,23 @@ class Master:
                 self._sdo(i, f"write 0x{idx:04X}:{sub} = {v}", w)
                 done[f"0x{idx:04X}:{sub}"] = v
             self._sdo(i, "PDO mapping", partial(self._map_pdos, i, node))
-            self._sdo(i, "read the PDOs back", lambda: node.setup_402_state_machine(read_pdos=True))
+            p402 = logging.getLogger("canopen.profiles.p402")
+            level = p402.level
+            if self.pdos == "compact":      # 0x6061 not in a TPDO: read by SDO, on purpose
+                p402.setLevel(logging.ERROR)
+            try:
+                self._sdo(i, "read the PDOs back",
+                          lambda: node.setup_402_state_machine(read_pdos=True))
+            finally:
+                p402.setLevel(level)
             self._check_pdos(i, node)
             self.configured[AXES[i]] = done
         return self.configured
 
     def _want_pdos(self, i: int) -> dict:
         """(kind, n) -> (enabled, transmission type, [(index, sub, bits)])."""
-        nid, lin = self.ids[i], i != SPINDLE
-        return {
+        lin = i != SPINDLE
+        want = {
             ("rpdo", 1): (True, 255, [(0x6040, 0, 16)]),
             ("rpdo", 2): (True, 255, [(0x6060, 0, 8)]),
             ("rpdo", 3): (lin, 1, [(0x607A, 0, 32)] if lin else []),
@@ -377,6 +402,10 @@ class Master:
             ("tpdo", 3): (False, 254, []),
             ("tpdo", 4): (False, 254, []),
         }
+        if self.pdos == "compact":
+            want[("tpdo", 1)] = (True, 1, [(0x6041, 0, 16), (0x6064 if lin else 0x606C, 0, 32)])
+            want[("tpdo", 2)] = (False, 254, [])
+        return want
 
     def _map_pdos(self, i: int, node) -> None:
         nid = self.ids[i]
@@ -423,7 +452,8 @@ class Master:
         out = []
         for s, a in enumerate(self.arrivals):
             if len(a) < count:
-                out.append(f"{self.name(s // 2)} TPDO{s % 2 + 1}")
+                per = len(self.tpdos)
+                out.append(f"{self.name(s // per)} TPDO{self.tpdos[s % per]}")
         return ", ".join(out) or "none"
 
     def enable(self) -> None:
@@ -431,7 +461,8 @@ class Master:
         then the cycle sends the start position as setpoint."""
         for i, node in enumerate(self.nodes):
             want = MODE_CSV if i == SPINDLE else MODE_CSP
-            mode = node.tpdo_values.get(0x6061)
+            mode = node.tpdo_values.get(0x6061) if self.pdos == "standard" else \
+                self._sdo(i, "read 0x6061", lambda: node.sdo[0x6061].raw)
             if mode != want:
                 raise CncError(f"{self.name(i)}: mode display 0x6061 = {mode}, written {want}")
             try:
@@ -471,6 +502,11 @@ class Master:
                 node.state = "SWITCH ON DISABLED"
             except RuntimeError as e:
                 raise CncError(f"{self.name(i)}: not disabled ({e})") from None
+
+    def velocities(self) -> dict:
+        """Every node's velocity actual (0x606C, SDO), inc/s."""
+        return {AXES[i]: int(self._sdo(i, "read 0x606C", lambda: n.sdo[0x606C].raw))
+                for i, n in enumerate(self.nodes)}
 
     def release(self) -> None:
         """The drives stop watching this master (0x1016 sub 1 = 0, 0x1006 = 0) before its

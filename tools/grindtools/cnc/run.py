@@ -10,6 +10,7 @@ positions before any drive is enabled.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -50,7 +51,7 @@ def write_timing(path: Path, m: Master, n0: int, cycles: int) -> None:
     each node's TPDO1/TPDO2 latency (us; empty when none came)."""
     c = m.cycler
     t0 = c.sync_t[n0]
-    cols = [f"{a}_tpdo{p}_us" for a in AXES for p in (1, 2)]
+    cols = [f"{a}_tpdo{p}_us" for a in AXES for p in m.tpdos]
     with path.open("w") as f:
         f.write("k,sync_t_s," + ",".join(cols) + "\n")
         for k in range(cycles):
@@ -69,31 +70,41 @@ def _staged(out: Path, write: Callable[[Path], None]) -> None:
 def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
         period_ms: float = 2.0, clock: str = "drives", limits_path: str | Path | None = None,
         timeout_s: float | None = None, ids=DEFAULT_IDS, eds: str | Path = EDS,
-        progress: bool | None = None, log: Callable[[str], None] = log_stderr) -> dict:
+        progress: bool | None = None, log: Callable[[str], None] = log_stderr,
+        hook: Callable[[str], None] | None = None, pdos: str = "standard",
+        rt_priority: int = 0) -> dict:
     """Runs the part programme at programme_path on the drives at bus_url and writes
     out_dir/trajectory.csv, timing.csv and cnc.json; returns the summary (cnc.json).
 
     Raises ProgrammeError (outside the subset or the limits; nothing sent, nothing
     written), CncError (the bus or a node: nothing moved), CncFault (stopped while
     running: quick stop, drives disabled; the files are written, the summary is in the
-    exception).  progress: a tqdm bar (None: on a terminal only)."""
+    exception).  progress: a tqdm bar (None: on a terminal only).  hook("motion") is
+    called just before the programme's first cycle, hook("stopped") after its last (or
+    the fault): e.g. to read the bus load of the cycles alone.  rt_priority > 0: the
+    emulator's threads (the bus's receiver, the cycle, the heartbeat) run SCHED_FIFO at
+    that priority (root or CAP_SYS_NICE), the calling thread's policy is restored after."""
     t_wall0 = time.monotonic()
     programme_path = Path(programme_path)
     out = Path(out_dir)
     lim = limmod.load(limits_path)
     commands = gcode.read(programme_path)
     period_s = period_ms / 1000.0
-    m = Master(bus_url, period_s, clock, lim, ids=ids, eds=eds, timeout_s=timeout_s)
+    m = Master(bus_url, period_s, clock, lim, ids=ids, eds=eds, timeout_s=timeout_s, pdos=pdos)
     summary: dict = {
         "programme": str(programme_path), "bus": bus_url, "period_ms": period_ms,
-        "clock": clock, "node_ids": dict(zip(AXES, m.ids)), "master_id": lim.drives.master_id,
+        "clock": clock, "pdos": pdos, "rt_priority": rt_priority,
+        "node_ids": dict(zip(AXES, m.ids)),
+        "master_id": lim.drives.master_id,
         "limits_source": lim.source, "limits": lim.table,
     }
     plan = None
     n0 = None
     sent = 0
     fault = None
+    end_vel = None
     switch = sys.getswitchinterval()
+    sched = _realtime(rt_priority)
     try:
         m.connect()
         summary["drives"] = m.boot()
@@ -109,13 +120,18 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
         m.enable()
         if m.fault_event.is_set():
             raise CncFault(m.fault_cause or "fault while enabling")
+        if hook:
+            hook("motion")
         m.cycler.load(np.column_stack([plan.pos_inc(), plan.spindle_inc_s()]))
         fault = _monitor(m, plan, progress, log, programme_path.name)
+        if hook:
+            hook("stopped")
         n0 = m.cycler.plan_n0
         sent = m.cycler.k
         if fault is None:
             _settle(m)
             m.disable()
+            end_vel = m.velocities()
             m.release()
         else:
             log(f"cnc: stopping: {fault}")
@@ -135,11 +151,12 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
             m.quick_stop()
     finally:
         sys.setswitchinterval(switch)
+        if sched is not None:
+            os.sched_setscheduler(0, *sched)
         # a drive-side trouble first seen while stopping is reported too
         _drain(m, log)
         timing = m.timing(n0, n0 + sent) if n0 is not None and sent else None
         fb = _feedback(m, n0, sent) if n0 is not None else None
-        end_vel = {AXES[i]: (m.vel[i][-1] if m.vel[i] else None) for i in range(4)}
         states = [n.state for n in m.nodes] if m.nodes else []
         m.close()
     summary.update({
@@ -169,6 +186,21 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
     if fault is not None:
         raise CncFault(fault, summary)
     return summary
+
+
+def _realtime(priority: int):
+    """SCHED_FIFO at priority for this thread and the threads it starts from now on;
+    returns the policy to restore (None: nothing changed)."""
+    if not priority:
+        return None
+    old = (os.sched_getscheduler(0), os.sched_getparam(0))
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as e:
+        raise CncError(f"--rt-priority {priority}: {e.strerror or e} (SCHED_FIFO needs root or "
+                       f"CAP_SYS_NICE; priorities 1..{os.sched_get_priority_max(os.SCHED_FIFO)})") \
+            from None
+    return old
 
 
 def _monitor(m: Master, plan: planmod.Plan, progress: bool | None,
