@@ -273,24 +273,27 @@ def test_fault_injected_stops_and_fault_reset_recovers(bus, tmp_path):
 
 def test_drives_clock_names_the_silent_node(bus, tmp_path):
     prog = tmp_path / "long.nc"
-    prog.write_text("G90\nG0 Y-10\nG1 Y250 F1500\nM30\n")
+    prog.write_text("G90\nG0 Y-10\nG1 Y250 F600\nM30\n")     # 26 s of motion
     result = {}
+    moving = threading.Event()
 
     def go():
         try:
             result["s"] = run(prog, bus.url, tmp_path / "out", clock="drives", timeout_s=0.5,
-                              progress=False, log=lambda s: None)
-        except CncFault as e:
+                              progress=False, log=lambda s: None,
+                              hook=lambda what: moving.set() if what == "motion" else None)
+        except Exception as e:
             result["fault"] = e
     th = threading.Thread(target=go)
     th.start()
-    time.sleep(2.0)                  # 10 s of motion: several seconds in drives clock
-    bus.drives.kill()                # every node silent at once
+    assert moving.wait(20), result
+    time.sleep(0.3)
+    bus.drives.kill()                # every node silent at once, mid-programme
     bus.drives.wait()
     th.join(30)
     e = result.get("fault")
-    assert e is not None, result
+    assert isinstance(e, CncFault), result
     assert "drives clock: no answer to SYNC" in e.cause and "within 0.5 s" in e.cause
     for nid, name in ((1, "X traverse"), (2, "Y table"), (3, "Z infeed"), (4, "spindle")):
         assert f"node {nid} ({name}) TPDO1" in e.cause
-    assert not e.summary["ok"]
+    assert not e.summary["ok"] and 0 < e.summary["cycles_sent"] < e.summary["cycles"]
