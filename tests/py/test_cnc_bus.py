@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -24,6 +25,9 @@ can = pytest.importorskip("can")
 canopen = pytest.importorskip("canopen")
 pytest.importorskip("ruckig")
 pytest.importorskip("gcodeparser")
+
+# python-can's socketcand client warns each time TCP splits a line: normal on a stream
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("GRIND_BUILD") or ROOT / "build")
@@ -297,3 +301,60 @@ def test_drives_clock_names_the_silent_node(bus, tmp_path):
     for nid, name in ((1, "X traverse"), (2, "Y table"), (3, "Z infeed"), (4, "spindle")):
         assert f"node {nid} ({name}) TPDO1" in e.cause
     assert not e.summary["ok"] and 0 < e.summary["cycles_sent"] < e.summary["cycles"]
+
+
+@pytest.mark.parametrize("watchdog, first", [(False, 0x8130), (True, 0x8100)])
+def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first):
+    """The master's side of a lost master: the emulator writes 0x1016 (its heartbeat,
+    id 127, watched for 250 ms), 0x6007 = 3 (quick stop) and, with sync_watchdog, 0x1006 =
+    the period; killed mid-programme, its heartbeat and SYNC stop, and the drives send
+    EMCY 0x8130 (heartbeat lost) within the consumer time, or 0x8100 (SYNC lost: none for
+    3 x 0x1006 = 6 ms) first, quick-stop and end in Switch on disabled."""
+    prog = tmp_path / "long.nc"
+    prog.write_text("G90\nG0 Y-10\nG1 Y250 F1500\nM30\n")
+    lim = tmp_path / "lim.toml"
+    lim.write_text(f"[drives]\nsync_watchdog = {'true' if watchdog else 'false'}\n")
+    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    p = subprocess.Popen([sys.executable, "-m", "grindtools", "cnc", str(prog), "--bus", bus.url,
+                          "--clock", "wall", "--limits", str(lim), "--out", str(tmp_path / "o")],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=ROOT)
+    lis = can.Bus(interface="socketcand", host="127.0.0.1", port=bus.port, channel=bus.bus,
+                  tcp_tune=True)
+    try:
+        end = time.monotonic() + 20
+        while True:                       # the drives enabled and the table moving
+            m = lis.recv(0.5)
+            assert time.monotonic() < end and p.poll() is None, "the emulator never ran"
+            if m is not None and m.arbitration_id == 0x182 and (m.data[0] & 0x6F) == 0x27:
+                break
+        time.sleep(0.3)
+        p.kill()
+        t_kill = time.monotonic()
+        p.wait()
+        emcy = {}
+        end = t_kill + 2.0
+        while time.monotonic() < end and len(emcy) < 4:
+            m = lis.recv(0.1)
+            if m is not None and 0x81 <= m.arbitration_id <= 0x84 and m.arbitration_id not in emcy:
+                emcy[m.arbitration_id] = (int.from_bytes(m.data[:2], "little"),
+                                          time.monotonic() - t_kill)
+    finally:
+        lis.shutdown()
+    assert set(emcy) == {0x81, 0x82, 0x83, 0x84}, emcy
+    for code, dt in emcy.values():
+        assert code == first, emcy
+        # within the consumer time (250 ms after the last heartbeat, <= 250 ms before the
+        # kill) or 3 periods of SYNC, plus a loaded machine's scheduling
+        assert dt < (0.25 if first == 0x8130 else 0.006) + 0.3, emcy
+    r = Reader(bus)
+    try:
+        for a in IDS:
+            # quick stop taken: Switch on disabled once its ramp is done (the axes at rest),
+            # Quick stop active while the ramp waits: grind-co-drives' drive clock moves
+            # one period per SYNC, and there is none any more (the Y table was moving)
+            sw = r[a][0x6041].raw
+            assert sw & 0x4F == 0x40 or sw & 0x6F == 0x07, (a, hex(sw))
+            if a != "y":
+                assert sw & 0x4F == 0x40, (a, hex(sw))
+    finally:
+        r.close()
