@@ -310,3 +310,22 @@ def test_increments_round_half_away_from_zero():
     assert list(plan.mm_to_inc([0.03, -0.01, 260.0])) == [300, -100, 2_600_000]
     assert int(plan.rpm_to_inc_s(3000.0)) == 3_276_800          # docs/canopen.md
     assert int(plan.rpm_to_inc_s(1322.0)) == round(1322 * 65536 / 60)
+
+
+def test_crossfeed_example():
+    """tests/cnc/crossfeed.nc: X 0, 40, 80, 120, 153 (steps of 40, the last flush with
+    153) in each of the passes at -0.005, -0.01 and the spark-out at -0.01, every stroke
+    +Y at 10 m/min, each return -Y 0.5 mm up."""
+    pl = plan.make(gcode.read(ROOT / "tests" / "cnc" / "crossfeed.nc"), (0.0, -20.0, 1.0),
+                   LIM, 0.002, "crossfeed.nc")
+    check_limits(pl, 0.002)
+    got = strokes_of(pl, -20.0, 280.0)
+    want = []
+    for z in (-0.005, -0.01, -0.01):
+        for x in (0.0, 40.0, 80.0, 120.0, 153.0):
+            want += [(+1, x, z), (-1, x, z + 0.5)]
+    assert len(got) == len(want) == 30
+    for g, w in zip(got, want):
+        assert g[:2] == w[:2] and abs(g[2] - w[2]) < 1e-12, (g, w)
+    vy = np.diff(pl.pos_mm[:, 1]) / 0.002
+    assert vy.max() <= 10000 / 60 * (1 + 1e-9) and vy.max() >= 0.99 * 10000 / 60

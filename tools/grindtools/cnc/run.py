@@ -135,20 +135,14 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
             m.release()
         else:
             log(f"cnc: stopping: {fault}")
-            m.quick_stop()
-            try:
-                m.release()
-            except CncError as e:      # a drive that is gone cannot be released
-                log(f"cnc: {e}")
+            _stop(m, log)
     except KeyboardInterrupt:
         fault = "interrupted"
-        if m.cycler is not None and m.armed:
-            m.quick_stop()
+        _stop(m, log)
         n0, sent = (m.cycler.plan_n0, m.cycler.k) if m.cycler else (None, 0)
     except CncFault as e:
         fault = e.cause
-        if m.armed:
-            m.quick_stop()
+        _stop(m, log)
     finally:
         sys.setswitchinterval(switch)
         if sched is not None:
@@ -186,6 +180,18 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
     if fault is not None:
         raise CncFault(fault, summary)
     return summary
+
+
+def _stop(m: Master, log: Callable[[str], None]) -> None:
+    """A fault's stop: quick stop (if the drives were enabled), then the drives released
+    as at a normal end; a drive that is gone cannot be, which is said and not raised."""
+    try:
+        if m.armed and m.cycler is not None:
+            m.quick_stop()
+        if m.cycler is not None:
+            m.release()
+    except CncError as e:
+        log(f"cnc: {e}")
 
 
 def _realtime(priority: int):
