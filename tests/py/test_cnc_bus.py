@@ -358,3 +358,28 @@ def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first):
                 assert sw & 0x4F == 0x40, (a, hex(sw))
     finally:
         r.close()
+
+
+def test_setup_errors_name_the_cause(tmp_path):
+    """Exit 3, nothing moved: no bus at the address, a bus name the hub has not, no drive
+    on the bus, node ids that do not match the drives' axis roles (0x2000)."""
+    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    prog = ROOT / "tests" / "cnc" / "surface.nc"
+
+    def cnc(url: str, *extra: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "grindtools", "cnc", str(prog), "--bus", url,
+                               "--out", str(tmp_path / "o"), *extra], capture_output=True,
+                              text=True, env=env, cwd=ROOT, timeout=60)
+    with DrivesOnBus(BUILD, drives=False) as b:
+        r = cnc(b.url)
+        assert r.returncode == 3 and "node 1 (X traverse): read 0x1000: no SDO answer" in r.stderr
+        r = cnc(b.url.replace("/cnc", "/other"))
+        assert r.returncode == 3 and "no such bus" in r.stderr, r.stderr
+        b.start_drives()
+        r = cnc(b.url, "--ids", "2,1,3,4")
+        assert r.returncode == 3, r.stderr
+        assert "node 2 (X traverse): axis role 0x2000 = 1, expected 0" in r.stderr, r.stderr
+        port = b.port
+    r = cnc(f"socketcand:127.0.0.1:{port}/cnc")          # the hub has gone
+    assert r.returncode == 3 and "cannot connect to 127.0.0.1" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()

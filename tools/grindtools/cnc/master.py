@@ -181,6 +181,15 @@ class Master:
         logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
         logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
         kw = bus_kwargs(self.url)
+        if kw["interface"] == "socketcand":
+            # python-can retries a refused connection for 10 s, warning each time: ask once
+            import socket
+            try:
+                socket.create_connection((kw["host"], kw["port"]), timeout=2.0).close()
+            except OSError as e:
+                raise CncError(f"--bus {self.url}: cannot connect to {kw['host']}:{kw['port']}: "
+                               f"{e.strerror or e} (is the bus running? ./grind canbus NAME)") \
+                    from None
         self.network = canopen.Network()
         try:
             self.network.connect(**kw)
@@ -502,6 +511,17 @@ class Master:
                 node.state = "SWITCH ON DISABLED"
             except RuntimeError as e:
                 raise CncError(f"{self.name(i)}: not disabled ({e})") from None
+
+    def states(self) -> dict:
+        """Every node's 402 state from its last TPDO1 statusword (None: none came)."""
+        from canopen.profiles.p402 import State402
+        out = {}
+        for i in range(len(self.nodes)):
+            sw = self.sw[i][-1] if self.sw[i] else None
+            out[AXES[i]] = None if sw is None else next(
+                (name for name, (mask, v) in State402.SW_MASK.items() if sw & mask == v),
+                f"0x{sw:04X}")
+        return out
 
     def velocities(self) -> dict:
         """Every node's velocity actual (0x606C, SDO), inc/s."""

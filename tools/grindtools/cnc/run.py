@@ -151,7 +151,7 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
         _drain(m, log)
         timing = m.timing(n0, n0 + sent) if n0 is not None and sent else None
         fb = _feedback(m, n0, sent) if n0 is not None else None
-        states = [n.state for n in m.nodes] if m.nodes else []
+        states = m.states()
         m.close()
     summary.update({
         "cycles": plan.cycles if plan is not None else 0,
@@ -167,7 +167,7 @@ def run(programme_path: str | Path, bus_url: str, out_dir: str | Path, *,
         "faults": [fault] if fault else [],
         "ok": fault is None,
         "error": fault,
-        "end_states": dict(zip(AXES, states)),
+        "end_states": states,
         "end_velocity_inc_s": end_vel,
         "timing": timing,
     })
