@@ -303,31 +303,41 @@ def test_drives_clock_names_the_silent_node(bus, tmp_path):
     assert not e.summary["ok"] and 0 < e.summary["cycles_sent"] < e.summary["cycles"]
 
 
-@pytest.mark.parametrize("watchdog, first", [(False, 0x8130), (True, 0x8100)])
-def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first):
+@pytest.mark.parametrize("watchdog, first, period_ms", [(False, 0x8130, 2), (True, 0x8100, 10)])
+def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first, period_ms):
     """The master's side of a lost master: the emulator writes 0x1016 (its heartbeat,
     id 127, watched for 250 ms), 0x6007 = 3 (quick stop) and, with sync_watchdog, 0x1006 =
     the period; killed mid-programme, its heartbeat and SYNC stop, and the drives send
     EMCY 0x8130 (heartbeat lost) within the consumer time, or 0x8100 (SYNC lost: none for
-    3 x 0x1006 = 6 ms) first, quick-stop and end in Switch on disabled."""
+    3 x 0x1006) first, quick-stop and end in Switch on disabled.  The watchdog case runs at
+    10 ms (30 ms without SYNC is a loss): 6 ms at 2 ms is within a loaded machine's
+    scheduling tail for a Python master in wall clock (docs/cnc.md, "Timing")."""
     prog = tmp_path / "long.nc"
     prog.write_text("G90\nG0 Y-10\nG1 Y250 F1500\nM30\n")
     lim = tmp_path / "lim.toml"
     lim.write_text(f"[drives]\nsync_watchdog = {'true' if watchdog else 'false'}\n")
     env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "cnc", str(prog), "--bus", bus.url,
-                          "--clock", "wall", "--limits", str(lim), "--out", str(tmp_path / "o")],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=ROOT)
+                          "--clock", "wall", "--limits", str(lim), "--out", str(tmp_path / "o"),
+                          "--period-ms", str(period_ms)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+                         cwd=ROOT)
     lis = can.Bus(interface="socketcand", host="127.0.0.1", port=bus.port, channel=bus.bus,
                   tcp_tune=True)
     try:
         end = time.monotonic() + 20
+        before = []
         while True:                       # the drives enabled and the table moving
             m = lis.recv(0.5)
             assert time.monotonic() < end and p.poll() is None, "the emulator never ran"
             if m is not None and m.arbitration_id == 0x182 and (m.data[0] & 0x6F) == 0x27:
                 break
-        time.sleep(0.3)
+        t_end = time.monotonic() + 0.3
+        while time.monotonic() < t_end:
+            m = lis.recv(0.05)
+            if m is not None and 0x81 <= m.arbitration_id <= 0x84:
+                before.append((hex(m.arbitration_id), bytes(m.data).hex()))
+        assert p.poll() is None and not before, (before, p.stderr.read() if p.poll() else "")
         p.kill()
         t_kill = time.monotonic()
         p.wait()
@@ -345,7 +355,7 @@ def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first):
         assert code == first, emcy
         # within the consumer time (250 ms after the last heartbeat, <= 250 ms before the
         # kill) or 3 periods of SYNC, plus a loaded machine's scheduling
-        assert dt < (0.25 if first == 0x8130 else 0.006) + 0.3, emcy
+        assert dt < (0.25 if first == 0x8130 else 3 * period_ms / 1000) + 0.3, emcy
     r = Reader(bus)
     try:
         for a in IDS:

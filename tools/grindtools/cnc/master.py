@@ -605,6 +605,18 @@ class _Cycler(threading.Thread):
         if self.is_alive() and threading.current_thread() is not self:
             self.join(2.0)
 
+    def _answered(self, count: int) -> bool:
+        """Waits (up to the time-out) until every stream has count TPDOs."""
+        m = self.m
+        end = time.monotonic() + m.timeout_s
+        while min(len(a) for a in m.arrivals) < count:
+            left = end - time.monotonic()
+            if left <= 0 or self._halt.is_set():
+                return min(len(a) for a in m.arrivals) >= count
+            m._wait_ev.wait(left)
+            m._wait_ev.clear()
+        return True
+
     def run(self) -> None:
         m, T = self.m, self.m.T
         send = m.network.send_message
@@ -632,8 +644,8 @@ class _Cycler(threading.Thread):
                     sp = (int(row[0]), int(row[1]), int(row[2]), int(row[3]))
                     self.hold = sp
                 if drives:
+                    m._wait_target = n + 1      # before the clear: no stale wake-up
                     m._wait_ev.clear()
-                    m._wait_target = n + 1
                 if sp is not None:
                     for j in range(3):
                         send(lin_cob[j], pack(sp[j]))
@@ -646,12 +658,11 @@ class _Cycler(threading.Thread):
                     self.k = k + 1
                     if self.k >= len(self.plan_inc):
                         self.plan_done.set()
-                if drives and not m._wait_ev.wait(m.timeout_s):
-                    if min(len(a) for a in m.arrivals) < n + 1:
-                        self.error = (f"drives clock: no answer to SYNC {n} within "
-                                      f"{m.timeout_s:g} s from {m.silent(n + 1)}")
-                        m.fault(self.error)
-                        return
+                if drives and not self._answered(n + 1):
+                    self.error = (f"drives clock: no answer to SYNC {n} within "
+                                  f"{m.timeout_s:g} s from {m.silent(n + 1)}")
+                    m.fault(self.error)
+                    return
                 if paced:
                     deadline += T
                     now = time.monotonic()
