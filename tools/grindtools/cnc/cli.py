@@ -111,10 +111,13 @@ def cmd_cnc(args: argparse.Namespace) -> int:
     if not args.quiet:
         t = s.get("timing") or {}
         lat = t.get("tpdo_latency_ms") or {}
-        jit = t.get("sync_jitter_ms") or {}
+        nan = float("nan")
+        if s["clock"] == "wall":
+            sync = f"SYNC jitter p99 {(t.get('sync_jitter_ms') or {}).get('p99', nan):.3f} ms"
+        else:   # as fast as the drives answer: the interval, not its jitter
+            sync = f"SYNC interval p50 {(t.get('sync_interval_ms') or {}).get('p50', nan):.3f} ms"
         print(f"cnc: {s['cycles_sent']} cycles ({s['duration_s']:.3f} s of motion) in "
               f"{s['wall_time_s']:.2f} s, clock {s['clock']}, {len(s['emcy'])} EMCY; "
-              f"TPDO latency p50 {lat.get('p50', float('nan')):.3f} / p99 "
-              f"{lat.get('p99', float('nan')):.3f} ms, SYNC jitter p99 "
-              f"{jit.get('p99', float('nan')):.3f} ms -> {args.out}/")
+              f"TPDO latency p50 {lat.get('p50', nan):.3f} / p99 {lat.get('p99', nan):.3f} ms, "
+              f"{sync} -> {args.out}/")
     return 0
