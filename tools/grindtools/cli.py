@@ -224,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     gapcli.register(sub)
     from .gap import make as gapmake
     gapmake.register(sub)
+    from .cnc import cli as cnccli
+    cnccli.register(sub)
     args = ap.parse_args(argv)
     _interrupt_on_signals()
     try:
