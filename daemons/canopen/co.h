@@ -208,7 +208,8 @@ int co402_drive_enabled(const struct co_node* n);
 typedef enum { CO_AXIS_X, CO_AXIS_Y, CO_AXIS_Z, CO_AXIS_SPINDLE } co_axis;
 typedef struct co_counters {
   uint32_t rx, rx_unknown, rx_bad_dlc, rx_bad_sdo, rx_wrong_state, sdo_aborts, nmt, sync,
-      rpdo, rpdo_bad, rpdo_overrun, tx, emcy, hb_rx;
+      rpdo, rpdo_bad, rpdo_overrun, tx, emcy, hb_rx,
+      hb_other;                 /* heartbeats and boot-ups of nodes not watched: not unknown */
 } co_counters;
 
 typedef struct co_node {

@@ -64,9 +64,10 @@ int co_node_rx(co_node* n, const co_frame* f, uint64_t now_us) {
     if (n->nmt == CO_NMT_STOPPED) { n->k.rx_wrong_state++; return 0; }
     return co_sdo_rx(n, f);
   }
-  if (f->id >= 0x701 && f->id <= 0x77F) {
+  if (f->id >= 0x701 && f->id <= 0x77F) {  /* NMT error control: heartbeats, boot-ups */
     if (co_hb_rx(n, f)) return 1;
-    n->k.rx_unknown++;
+    if (f->dlc != 1) { n->k.rx_bad_dlc++; return 0; }
+    n->k.hb_other++;                         /* another node's (or one not watched): traffic */
     return 0;
   }
   int r = co_pdo_rx(n, f);

@@ -210,6 +210,14 @@ static void test_heartbeat(void) {
   CHECK_EQ_INT(rdv(0x1003, 1) & 0xFFFF, 0x8130);
   rx(0x77F, 2, (uint8_t[]){0x05, 0});                   /* wrong DLC: refused */
   CHECK_EQ_INT(N.hb.cons_lost, 1);
+  /* another node's heartbeat (or boot-up) is bus traffic, not an unknown frame */
+  uint32_t unk = N.k.rx_unknown, other = N.k.hb_other, bad = N.k.rx_bad_dlc;
+  rx(0x710, 1, (uint8_t[]){0x05});
+  rx(0x702, 1, (uint8_t[]){0x00});
+  rx(0x711, 3, (uint8_t[]){0x05, 1, 2});                /* malformed: bad DLC */
+  CHECK_EQ_INT(N.k.rx_unknown, unk);
+  CHECK_EQ_INT(N.k.hb_other, other + 2);
+  CHECK_EQ_INT(N.k.rx_bad_dlc, bad + 1);
 }
 
 static void test_sdo(void) {

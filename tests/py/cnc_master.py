@@ -100,8 +100,6 @@ def main(url: str, scenario: str, out_path: str) -> int:
     threading.Thread(target=heartbeat, daemon=True).start()
     for n in nodes:
         n.sdo[0x1016][1].raw = (MASTER_ID << 16) | HB_CONSUMER_MS
-        if scenario == "nosync":
-            n.sdo[0x1006].raw = 20000          # SYNC watchdog: 3 x 20 ms without SYNC
     if scenario == "following":   # the 1 mm descent lags too: watch the table only
         nodes[2].sdo[0x6065].raw = 0xFFFFFFFF
     k = [0]
@@ -167,7 +165,13 @@ def main(url: str, scenario: str, out_path: str) -> int:
             if scenario == "kill":
                 os.kill(os.getpid(), signal.SIGKILL)
             if scenario == "nosync":
-                time.sleep(1.5)                  # the heartbeat goes on, no SYNC
+                # the SYNC watchdog armed only now (3 x 20 ms without SYNC: a loaded
+                # machine's stall earlier in the programme must not trip it), one more
+                # SYNC to arm it, then none; the heartbeat goes on
+                for n in nodes:
+                    n.sdo[0x1006].raw = 20000
+                cycle([x, y + min(vt * (i + 1), yend - y), z], vs)
+                time.sleep(1.5)
                 got["states_after"] = [n.nmt.state for n in nodes]
                 save()
                 return 0
