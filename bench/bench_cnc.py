@@ -137,9 +137,34 @@ def main(argv: list[str] | None = None) -> int:
               f"{bus['frames_per_cycle']:.2f} frames, {bus['bits_per_cycle_nominal']:.0f} bits "
               f"per cycle (the cycle's frames: {bus['cycle_bits_nominal']}..{bus['cycle_bits_worst']}"
               f" bits = {bus['cycle_load_nominal']:.3f}..{bus['cycle_load_worst']:.3f} of the bus)")
+    rtt = round_trips(build, 2000)
+    print("one message's round trip between two Python clients, in the same run "
+          "(bench/pingpong.py; 2000 each):")
+    for k, v in rtt.items():
+        print(f"  {k:<34} p50/p99/max us  {v['p50_us']:.0f} / {v['p99_us']:.0f} / {v['max_us']:.0f}")
     if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
+        Path(args.json).write_text(json.dumps({"cycles": results, "round_trips": rtt}, indent=1) + "\n")
     return 0
+
+
+def round_trips(build: Path, n: int) -> dict:
+    """A frame's round trip over the userspace CAN bus beside an LCM message's on lo."""
+    import re
+    import subprocess
+    from grindtools import cosim
+    hub = subprocess.Popen([str(build / "daemons" / "can" / "grind-canbus"), "pp", "--port", "0"],
+                           stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(re.search(r":(\d+)/", hub.stdout.readline()).group(1))
+        py = [sys.executable, str(ROOT / "bench" / "pingpong.py")]
+        can_r = json.loads(subprocess.run(py + ["can", str(port), str(n)], capture_output=True,
+                                          text=True, check=True).stdout)
+    finally:
+        hub.terminate()
+        hub.wait()
+    lcm_r = json.loads(subprocess.run(cosim.netns_command(py + ["lcm", cosim.LCM_URL, str(n)]),
+                                      capture_output=True, text=True, check=True).stdout)
+    return {"CAN (grind-canbus, socketcand)": can_r, "LCM (udpm on lo)": lcm_r}
 
 
 if __name__ == "__main__":
