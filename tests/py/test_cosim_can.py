@@ -26,6 +26,7 @@ from pathlib import Path
 
 from conftest import (COSIM_BUILD, D_MM, K_N_PER_MM2, N_EXP, cosim_env, cosim_marks,
                       run_json_script)
+from cosim_cases import MACHINE, MODE, OVERRIDES
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = COSIM_BUILD
@@ -70,43 +71,13 @@ SCRIPT = textwrap.dedent("""
     print(json.dumps(out))
 """)
 
-MACHINE = """
-[machine]
-method = "zoh"
-[residual]
-compliance_um_per_N = [[0.010, 0.0], [0.0, 0.0083333333]]
-[[mode]]
-body = "wheel"
-frequency_hz = 85.0
-damping_ratio = 0.04
-modal_stiffness_N_per_um = 62.514
-direction_yz = [0.25, 0.97]
-[[mode]]
-body = "workpiece"
-frequency_hz = 160.0
-damping_ratio = 0.06
-modal_stiffness_N_per_um = 96.002
-direction_yz = [-0.2, 0.98]
-"""
+
 
 # test_cosim.py's run with every path: two strokes, the two-mode machine, every effect,
 # an initial waviness; here with 50 ms returns between the strokes as well (the lift and
 # descent lines, the segment ends).
-EVERYTHING = {"effects.servo.enabled": True, "workpiece.length_mm": 16.0,
-              "workpiece.width_mm": 57.0, "programme.passes": 2, "programme.infeed_mm": 0.01,
-              "effects.unbalance.enabled": True, "effects.unbalance.eccentricity_um": 80.0,
-              "effects.runout.enabled": True, "effects.runout.amplitude_um": 2.0,
-              "effects.thermal.enabled": True, "effects.thermal.gain_um_per_kW": 1.0,
-              "effects.thermal.tau_s": 0.05,
-              "effects.wear.enabled": True, "effects.wear.G_ratio": 5.0,
-              "effects.droop.enabled": True, "effects.droop.rpm_per_Nm": 3.0,
-              "effects.compliance.enabled": True, "effects.compliance.k_N_per_um": 40.0,
-              "effects.grit.enabled": True, "effects.grit.sigma": 0.1, "effects.grit.seed": 4.0,
-              "effects.mode.enabled": True, "effects.mode.f_Hz": 173.57,
-              "effects.mode.zeta": 0.019, "effects.mode.k_N_per_um": 88.34,
-              "workpiece.initial_waviness_um": 1.0,
-              "workpiece.initial_waviness_wavelength_mm": 4.0,
-              "programme.return_stroke_s": 0.05, "programme.alternate": False}
+EVERYTHING = {**OVERRIDES, **MODE, "programme.return_stroke_s": 0.05,
+              "programme.alternate": False}
 
 # The default (rigid) machine, no effect, a rigid contact, a flat workpiece exactly as
 # wide as the wheel: two strokes of 0.01 mm, the second against the first's surface.
