@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cosim, motion, native
+from . import children, cosim, motion, native
 
 BUS = "cnc"
 PORT = 29536            # grind-canbus's default (docs/can.md); the namespace has its own lo
@@ -50,28 +50,28 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
                     "namespace": "private (unshare --net), lo only"}
     hub_out = open(work / "canbus.txt", "w+")
     try:
-        procs["grind-canbus"] = subprocess.Popen(
+        procs["grind-canbus"] = children.popen(
             [str(hub_bin), BUS, "--port", str(PORT), "--log", str(work / "can.log")],
             stdout=hub_out, stderr=subprocess.STDOUT, env=env)
         log = work / "cosim.lcmlog"
         with open(work / "lcm-logger.txt", "w") as lo:
-            procs["lcm-logger"] = subprocess.Popen(
+            procs["lcm-logger"] = children.popen(
                 [cosim.LCM_LOGGER, f"--lcm-url={cosim.LCM_URL}", "--quiet", str(log)], stdout=lo,
-                stderr=subprocess.STDOUT, env=env, preexec_fn=cosim._raise_priority)
+                stderr=subprocess.STDOUT, env=env, also=cosim._raise_priority)
         while not log.exists() and time.monotonic() - t0 < 5:
             time.sleep(0.01)
         time.sleep(0.2)   # the logger subscribes after opening its file; the hub listens
         ckdir = work / "checkpoints"
         ckdir.mkdir(exist_ok=True)
         with open(work / "processd.txt", "w") as po:
-            procs["grind-processd"] = subprocess.Popen(
+            procs["grind-processd"] = children.popen(
                 [str(d["grind-processd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", cosim.LCM_URL, "--surface-out", str(work / "surface.f64"),
                  "--status-out", str(work / "processd.json"),
                  *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
                    if checkpoints else [])], stdout=po, stderr=subprocess.STDOUT, env=env)
         with open(work / "dynamicsd.txt", "w") as do:
-            procs["grind-dynamicsd"] = subprocess.Popen(
+            procs["grind-dynamicsd"] = children.popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", cosim.LCM_URL, "--record", str(work / "records.f64"),
                  "--status-out", str(work / "dynamicsd.json"), "--cnc", BUS_URL,
@@ -79,7 +79,7 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
                 stdout=do, stderr=subprocess.STDOUT, env=env)
         time.sleep(0.2)   # the drives' boot-up messages go out as they join the bus
         with open(work / "master.txt", "w") as mo:
-            procs["master"] = subprocess.Popen([a.replace("{bus}", BUS_URL) for a in master],
+            procs["master"] = children.popen([a.replace("{bus}", BUS_URL) for a in master],
                                                stdout=mo, stderr=subprocess.STDOUT, env=env)
         left = lambda: max(1.0, timeout_s - (time.monotonic() - t0))
         for name in ("master", "grind-dynamicsd"):
@@ -127,8 +127,7 @@ def run(conf_text: str, work: Path, master: list[str], build: Path | None = None
     env = dict(os.environ)
     env["PYTHONPATH"] = str(cosim.ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
-    r = subprocess.run(cosim.netns_command(argv), env=env, capture_output=True, text=True,
-                       timeout=timeout_s + 90)
+    r = children.run(cosim.netns_command(argv), timeout=timeout_s + 90, env=env)
     wall = time.perf_counter() - t0
     if r.returncode != 0 or not (work / "run.json").exists():
         raise cosim.CosimError(f"the namespace runner failed ({r.returncode}): "
@@ -180,8 +179,16 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--dyn-extra", default="[]")
     ap.add_argument("--no-checkpoints", action="store_true")
     a = ap.parse_args(argv)
-    return inside(a.inside, a.build, json.loads(a.master), a.timeout_s, json.loads(a.dyn_extra),
-                  not a.no_checkpoints)
+    children.interrupt_on_signals()   # a SIGTERM from the front end stops everything cleanly
+    parent = os.getppid()
+    try:
+        return inside(a.inside, a.build, json.loads(a.master), a.timeout_s,
+                      json.loads(a.dyn_extra), not a.no_checkpoints)
+    except KeyboardInterrupt:
+        if os.getppid() != parent:   # the front end is gone (killed): nobody reads the staging
+            import shutil
+            shutil.rmtree(a.inside, ignore_errors=True)
+        return 130
 
 
 if __name__ == "__main__":
@@ -218,6 +225,9 @@ def cmd(args, cfg) -> int:
     except cosim.CosimError as e:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
         return 1
+    except BaseException:   # an interrupt: the chain is stopped, its staging goes
+        shutil.rmtree(work, ignore_errors=True)
+        raise
     rc = facts["report"]["exit_status"]
     failed = {n: c for n, c in rc.items() if c not in (0, None) and n != "lcm-logger"}
     if facts["records"] is None or facts["motion"] is None or facts["heights"] is None:
