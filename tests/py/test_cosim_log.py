@@ -160,7 +160,8 @@ def test_a_killed_incarnations_cut_tail_is_a_note(tmp_path):
     st = {"grind-processd": daemon_status(second), "grind-dynamicsd": daemon_status(dyn)}
     r = cosim.merge_logs(tmp_path, report, st, "lockstep", 100)
     assert r["complete"], r
-    assert any("(killed) wrote processd.lcmlog" in n for n in r["notes"]), r["notes"]
+    assert any(n.startswith("grind-processd: processd.lcmlog (") and "(killed)" in n
+               and "is cut short" in n and n.endswith("left out") for n in r["notes"]), r["notes"]
 
 
 def test_real_time_periods_and_forces(tmp_path):

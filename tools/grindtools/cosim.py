@@ -147,17 +147,10 @@ def _fuzz(build: Path, count: int, seed: int, stop_at: float) -> dict[str, int]:
     return sent
 
 
-# What each daemon listens to on LCM (the LCM transport; with --transport can only
-# GRIND_STATUS): a datagram on another channel is ignored, not refused.
-LISTENS = {"grind-processd": {"GRIND_AXIS_STATE", "GRIND_STATUS", "GRIND_RUN_CONTROL"},
-           "grind-dynamicsd": {"GRIND_PROCESS_FORCE", "GRIND_STATUS", "GRIND_RUN_CONTROL"}}
-# The kinds _hostile sends, and the reason a daemon refuses each for (daemons/common/
-# gd_udpm.h); None: wrong_size / bad_fingerprint on a channel the daemon listens to,
-# ignored on the others.
-HOSTILE_KINDS = {"crafted_fragment": "fragment", "fragments": "fragment",
-                 "bad_magic": "bad_magic", "no_terminator": "no_terminator",
-                 "oversize": "oversize", "truncated": "truncated", "bad_channel": "bad_channel",
-                 "short_payload": None, "other_fingerprint": None}
+# The kinds of malformed datagram _hostile sends (each refused by the daemons for its own
+# reason: daemons/common/gd_udpm.h, docs/cosim.md "Untrusted input").
+HOSTILE_KINDS = ("crafted_fragment", "fragments", "bad_magic", "no_terminator", "oversize",
+                 "truncated", "bad_channel", "short_payload", "other_fingerprint")
 
 
 def _mcast_socket(listen: bool = False):
@@ -262,23 +255,21 @@ def _hostile(build: Path, rounds: int, seed: int, stop_at: float,
         fp = good[other[ch]].encode()[:8]
         return [short(ch, fp + payload[8:])]
 
-    done = True
+    groups = [(kind, ch) for _ in range(rounds) for kind in HOSTILE_KINDS for ch in CHANNELS]
     try:
-        for _ in range(rounds):
-            for kind in HOSTILE_KINDS:
-                for ch in CHANNELS:
-                    if time.monotonic() > stop_at or not alive():
-                        done = False
-                        break
-                    for d in datagrams(kind, ch):
-                        sock.sendto(d, (LCM_GROUP, LCM_PORT))
-                        sent[kind][ch] += 1
-                        seq += 1
-                    time.sleep(0.0002)
-        done = done and alive()
+        for kind, ch in groups:
+            if time.monotonic() > stop_at or not alive():
+                break
+            for d in datagrams(kind, ch):
+                sock.sendto(d, (LCM_GROUP, LCM_PORT))
+                sent[kind][ch] += 1
+                seq += 1
+            time.sleep(0.0002)
+        else:
+            return {"sent": sent, "all_while_running": alive()}
     finally:
         sock.close()
-    return {"sent": sent, "all_while_running": done}
+    return {"sent": sent, "all_while_running": False}
 
 
 def _start_canbus(build: Path, work: Path, env: dict) -> tuple[subprocess.Popen, str]:
@@ -679,10 +670,11 @@ def merge_logs(work: Path, report: dict, status: dict, mode: str,
             per_file[str(path)] = [(ch, data) for _n, ch, data, _o in ev.events]
             streams.append([(ut, ch, data) for (_n, ch, data, _o), ut
                             in zip(ev.events, ev.utimes)])
-            cut = (ev.truncated or "") + "; ".join(d.what for d in ev.damage)
-            if cut and not final:
-                notes.append(f"{name} (killed) wrote {shown}: {cut}: the cut event is "
-                             "left out")
+            cut = "; ".join(([ev.truncated] if ev.truncated else []) + [d.what for d in ev.damage])
+            if not final:   # killed (no final status): what it wrote, as far as it got
+                notes.append(f"{name}: {shown} ({len(ev.events)} events) is the log of an "
+                             "incarnation that wrote no final status (killed): no count to "
+                             "check it against" + (f"; {cut}: left out" if cut else ""))
             elif cut:
                 problems.append(f"{name}: its log {shown} is damaged: {cut}")
             if final and "log" in st:
@@ -693,9 +685,6 @@ def merge_logs(work: Path, report: dict, status: dict, mode: str,
                     if counts.get(ch, 0) != n:
                         problems.append(f"{name}: its log {shown} holds {counts.get(ch, 0)} "
                                         f"{ch} events, it logged {n}")
-            elif not final:
-                notes.append(f"{name}: {shown} is a killed incarnation's log "
-                             f"({len(ev.events)} events): no final count to check it against")
     # by send time; heapq.merge keeps each file's own order, whatever its clock did
     out = work / "cosim.lcmlog"
     w = lcm.EventLog(str(out), "w", overwrite=True)
@@ -707,16 +696,15 @@ def merge_logs(work: Path, report: dict, status: dict, mode: str,
         n_events += 1
     w.close()
 
-    def steps(ch: str, decode) -> set[int]:
+    def steps(ch: str, decode, files=None) -> set[int]:
         got = set()
-        for events in per_file.values():
-            for chan, data in events:
+        for f in per_file if files is None else files:
+            for chan, data in per_file.get(f, []):
                 if chan == ch:
                     try:
-                        m = decode(data)
+                        got.add(decode(data).step)
                     except (ValueError, struct.error):
-                        continue
-                    got.add(m.step)
+                        continue           # not a message of ours: its step is missing
         return got
 
     if ended_early:
@@ -740,12 +728,7 @@ def merge_logs(work: Path, report: dict, status: dict, mode: str,
                 problems.append(f"periods without an axis state in the log: "
                                 f"{_missing(want, axis)} (of {len(want)})")
         for p in (report.get("logs") or {}).get("grind-processd", []):
-            if p not in per_file:
-                continue
-            got = set()
-            for ch, data in per_file[p]:
-                if ch == "GRIND_PROCESS_FORCE":
-                    got.add(force_t.decode(data).step)
+            got = steps("GRIND_PROCESS_FORCE", force_t.decode, [p])
             if got and got != set(range(max(got) + 1)):
                 problems.append(f"grind-processd: {Path(p).name}: periods without a force: "
                                 f"{_missing(set(range(max(got) + 1)), got)}")
