@@ -298,12 +298,13 @@ def test_restart_during_a_return_rolls_back_to_the_stroke_and_ends_as_offline(tm
     # The return is the tail of its stroke's segment: a process daemon killed in it
     # resumes from that stroke's checkpoint, the dynamics daemon rolls back to the
     # stroke's start, and the run still ends as ./grind sim bit for bit.  Stroke 0 has
-    # about 2,170 steps, its 2 s return 16,667: killed 1.5 s after the checkpoint of stroke 0
-    # (about 4,800 steps in at this test's ~3,200 lockstep steps/s here) is inside the
-    # return at anything from a quarter to three times that rate.
-    out = _run(tmp_path, restart_in_stroke=0, restart_delay_s=1.5,
+    # about 2,170 steps, its 4 s return 33,333: killed 1 s after the checkpoint of stroke 0
+    # (its first step) is inside the return at any lockstep rate from 2,200 to 35,000
+    # steps/s (measured here: 3,000 on a loaded machine to 17,000 since the daemons read
+    # their own sockets and log themselves; a 2 s return and 1.5 s no longer held).
+    out = _run(tmp_path, restart_in_stroke=0, restart_delay_s=1.0,
                **{"programme.passes": 2, "programme.alternate": False,
-                  "programme.return_stroke_s": 2.0})
+                  "programme.return_stroke_s": 4.0})
     assert out["report"]["restarted"]["waited_for"] == "stroke-0000.ckpt"
     p, d = out["status"]["grind-processd"], out["status"]["grind-dynamicsd"]
     assert p["resumed_stroke"] == 0 and d["rollbacks"] == 1, (p, d)
