@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from . import config as cfgmod
-from . import native, plan
+from . import children, native, plan
 from .config import ROOT
 
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
@@ -279,7 +279,7 @@ def _start_canbus(build: Path, work: Path, env: dict) -> tuple[subprocess.Popen,
     if not os.access(hub, os.X_OK):
         raise CosimError(f"{hub} not found: build first (./grind build)")
     out = open(work / "canbus.txt", "w")
-    p = subprocess.Popen([str(hub), CAN_BUS, "--port", str(CAN_PORT)], stdout=out,
+    p = children.popen([str(hub), CAN_BUS, "--port", str(CAN_PORT)], stdout=out,
                          stderr=subprocess.STDOUT, env=env)
     out.close()
     t0 = time.monotonic()
@@ -436,11 +436,11 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                  *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
                    if checkpoints else [])]
         with open(work / "processd.txt", "w") as po:
-            procs["grind-processd"] = subprocess.Popen(pargv + log_arg("grind-processd"),
+            procs["grind-processd"] = children.popen(pargv + log_arg("grind-processd"),
                                                        stdout=po, stderr=subprocess.STDOUT,
                                                        env=env)
         with open(work / "dynamicsd.txt", "w") as do:
-            procs["grind-dynamicsd"] = subprocess.Popen(
+            procs["grind-dynamicsd"] = children.popen(
                 [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
                  "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
                  "--status-out", str(work / "dynamicsd.json"), *rt, *tx,
@@ -485,7 +485,7 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             with open(work / "processd.txt", "a") as po:
                 po.write(f"--- SIGKILLed at {killed_at:.3f} s; restarted with --resume ---\n")
                 po.flush()
-                procs["grind-processd"] = subprocess.Popen(
+                procs["grind-processd"] = children.popen(
                     pargv + ["--resume"] + log_arg("grind-processd"), stdout=po,
                     stderr=subprocess.STDOUT, env=env)
             report["restarted"] = {"daemon": "grind-processd", "killed_after_s": killed_at,
@@ -569,8 +569,7 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
-    r = subprocess.run(netns_command(argv), env=env, capture_output=True, text=True,
-                       timeout=timeout_s + 60)
+    r = children.run(netns_command(argv), timeout=timeout_s + 60, env=env)
     wall = time.perf_counter() - t0
     if r.returncode != 0 or not (work / "run.json").exists():
         raise CosimError(f"the namespace runner failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
@@ -877,6 +876,9 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     except CosimError as e:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
         return 1
+    except BaseException:   # an interrupt (the daemons are stopped), a bad value, a full disk
+        shutil.rmtree(work, ignore_errors=True)
+        raise
     shutil.rmtree(work, ignore_errors=True)
     for line in log_warnings(facts["log"]):   # said even with --quiet
         print(f"grind cosim: warning: {line}", file=sys.stderr)
@@ -957,6 +959,17 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--hostile", type=int, default=0)
     ap.add_argument("--log-fail", default="")
     a = ap.parse_args(argv)
+    children.interrupt_on_signals()   # a SIGTERM from the front end stops everything cleanly
+    parent = os.getppid()
+    try:
+        return _inside(a)
+    except KeyboardInterrupt:
+        if os.getppid() != parent:   # the front end is gone (killed): nobody reads the staging
+            shutil.rmtree(a.inside, ignore_errors=True)
+        return 130
+
+
+def _inside(a) -> int:
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
                   tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after,
