@@ -170,7 +170,10 @@ def test_truncated_log(runs, tmp_path, capsys):
 def test_garbage_bytes(runs, tmp_path, capsys):
     log = copy_run(runs, "d", tmp_path / "d")
     data = bytearray(log.read_bytes())
-    mid = len(data) // 2
+    # from an event's first byte: every event the garbage touches loses its header (the
+    # log has no checksum: garbage inside a payload whose header survived would pass as
+    # values, and whether it did depended on where the middle fell)
+    mid = next(off for _, _, _, off in lcmlog_events(log) if off > len(data) // 2)
     data[mid:mid + 3000] = np.random.default_rng(3).integers(0, 256, 3000, dtype=np.uint8).tobytes()
     log.write_bytes(bytes(data))
     # and garbage inserted into the log of b between two whole events: nothing lost
