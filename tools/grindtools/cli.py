@@ -50,6 +50,8 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
             "  DIR/summary.json   steady-state means (fn_mean_N, ft_mean_N, torque_mean_Nm,\n"
             "                     mrr_mean_mm3_per_s), removed_volume_mm3, per-pass figures\n"
             "  DIR/surface.gsf    final z-buffer (Gwyddion Simple Field, metres)\n"
+            "  DIR/surface.x3p    the same, ISO 25178-72 (surfalize, MountainsMap ...); the\n"
+            "                     ISO 25178 Sa, Sq, Sz ... of the ground region in summary.json\n"
             "  DIR/surface.png    picture of it; surface_render.png a shaded relief (Fig. 6)\n"
             "  DIR/waviness.csv   waviness profile along Y (ISO 16610-21 Gaussian filter),\n"
             "                     its Wt and Wa in summary.json; waviness.png\n"
@@ -111,13 +113,27 @@ def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
 def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str = "",
                     pictures: bool = True) -> None:
     """The files of a run (./grind sim and ./grind cosim write the same): forces.csv,
-    summary.json, surface.gsf, waviness.csv and the pictures (surface, shaded relief,
-    forces, waviness); label is added to the pictures' titles."""
+    summary.json (with the ISO 25178 height parameters of the ground region added to
+    summ), surface.gsf, surface.x3p, waviness.csv and the pictures (surface, shaded
+    relief, forces, waviness); label is added to the pictures' titles."""
+    from . import outputs
+    dx, dy = res.si["dx_m"], res.si["dy_m"]
+    outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
+    x3p = outputs.write_x3p_in_background(tmp / "surface.x3p", res.heights_m, dx, dy,
+                                          f"libgrind surface{label}")   # on the other core
+    try:
+        summ.update(outputs.areal_parameters(res))
+        outputs.write_json(tmp / "summary.json", summ)
+        _write_series_and_pictures(tmp, res, summ, cfg, label, pictures)
+    finally:
+        x3p.wait()
+
+
+def _write_series_and_pictures(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str,
+                               pictures: bool) -> None:
     from . import outputs, plots
     dx, dy = res.si["dx_m"], res.si["dy_m"]
     outputs.write_forces_csv(tmp / "forces.csv", res.records)
-    outputs.write_json(tmp / "summary.json", summ)
-    outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
     w = outputs.waviness_of(res)
     if w is not None:
         outputs.write_waviness_csv(tmp / "waviness.csv", w)

@@ -1,4 +1,4 @@
-"""Writing a run's results: forces.csv, summary.json, the surface (.gsf + .npy) and pictures.
+"""Writing a run's results: forces.csv, summary.json, the surface (.gsf, .x3p) and pictures.
 
 Everything is written into a staging folder beside the destination and moved into place
 only when complete, so a failed run never leaves a half-written result over an earlier one.
@@ -8,6 +8,7 @@ Shop units appear here, at the edge, and in every column or key name.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -170,6 +171,159 @@ def read_gsf(path: Path) -> tuple[dict[str, str], np.ndarray]:
     xres, yres = int(meta["XRes"]), int(meta["YRes"])
     data = np.frombuffer(raw[start:start + 4 * xres * yres], dtype="<f4").reshape(yres, xres)
     return meta, data
+
+
+# surface.x3p: ISO 25178-72 (XML main.xml, binary heights, MD5 checksums in a zip), written
+# by surfalize (the maintained Python surface-metrology package a user would open it with),
+# and the ISO 25178-2 height parameters of the ground region, computed by surfalize.
+# surfalize works in um: heights and spacings are handed to it in um, and its writer stores
+# metres in the file, as the standard asks.
+
+def _surfalize():
+    """surfalize, imported on first use (it costs about 0.45 s on top of matplotlib and
+    scipy, most of it pandas, which its package imports), with matplotlib on Agg."""
+    import sys
+    if "surfalize" not in sys.modules:
+        import matplotlib
+        matplotlib.use("Agg")   # surfalize imports pyplot: no window system here
+    import surfalize
+    return surfalize
+
+
+def _surface_um(sf, z_um: np.ndarray, dx_m: float, dy_m: float, **kw):
+    """A surfalize Surface of z_um [X rows, Y columns]: its x axis (the array's columns,
+    the fastest index in the file) the table feed Y, its y axis the traverse X, as in
+    surface.gsf.  The cells are not square (dy << dx); surfalize warns about that for its
+    spacing-dependent parameters, not the height parameters and files used here."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="The surface has different pixel size")
+        return sf.Surface(z_um, dy_m * 1e6, dx_m * 1e6, **kw)
+
+
+def write_x3p(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
+    """The z-buffer as ISO 25178-72 (.x3p), written by surfalize: x along the feed Y (the
+    long side), y along the traverse X, heights in metres relative to the original top
+    face as 32-bit floats, the same values as surface.gsf (the z-buffer is float32 in the
+    library's cells anyway; doubles would double the time for no information)."""
+    sf = _surfalize()
+    s = _surface_um(sf, heights_m * 1e6, dx_m, dy_m,
+                    metadata={"InstrumentManufacturer": "libgrind",
+                              "InstrumentModel": "surface-grinding simulator (z-buffer)",
+                              "InstrumentSerial": "not available",
+                              "InstrumentVersion": "not available",
+                              "ProbingSystemType": "Software",
+                              "ProbingSystemIdentification": "libgrind z-buffer"})
+    s.save(Path(path), dtype="F", comment=title)
+
+
+class Background:
+    """fn(*args) in a thread, for a file write that spends its time in code that releases
+    the GIL (zlib, MD5, numpy): surface.x3p is deflated while the pictures are drawn, on
+    the other core.  wait() returns when it is done and raises what it raised."""
+
+    def __init__(self, fn: Callable, *args):
+        import threading
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                fn(*args)
+            except BaseException as e:   # handed to wait(), in the caller's thread
+                self._error = e
+        self._thread = threading.Thread(target=run, name=f"write {fn.__name__}", daemon=True)
+        self._thread.start()
+
+    def wait(self) -> None:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+
+def write_x3p_in_background(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float,
+                            title: str) -> Background:
+    """write_x3p in a thread (Background); surfalize is imported first, here, so that no
+    two threads import at once."""
+    _surfalize()
+    return Background(write_x3p, path, heights_m, dx_m, dy_m, title)
+
+
+def ground_columns(result) -> np.ndarray:
+    """Which z-buffer columns (X) the wheel passed over in some stroke, as a boolean array
+    [nx]: the columns the library engages, lround(x / dx) and the next wheel_cols =
+    round(b / dx) (engage.c, model.c).  A stroke crosses the whole length, so the ground
+    region is these columns over every row along Y."""
+    nx = result.heights_m.shape[0]
+    dx = result.si["dx_m"]
+    cols = min(nx, max(1, int(math.floor(result.si["wheel_width_m"] / dx + 0.5))))
+    under = np.zeros(nx, dtype=bool)
+    for p in result.passes:
+        ix0 = int(math.floor(p.stroke.x_mm * 1e-3 / dx + 0.5))
+        under[max(ix0, 0):max(0, min(ix0 + cols, nx))] = True
+    return under
+
+
+def level_rows(z: np.ndarray, rows: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    """z [rows of X, columns of Y] minus its least-squares plane a + b x + c y fitted over
+    the given rows (all columns): surfalize's Surface.level() (a first-order polynomial by
+    least squares over the valid points) in closed form.  The points are a product set
+    (rows x columns), so with centred coordinates the normal equations are diagonal; this
+    costs three passes over the data where level() costs about 0.6 s on the reference
+    pass's ground region."""
+    x = np.arange(z.shape[0]) * dx
+    x = x - x[rows].mean()
+    y = (np.arange(z.shape[1]) - 0.5 * (z.shape[1] - 1)) * dy
+    zr = z if rows.size == z.shape[0] else z[rows]
+    xr = x[rows]
+    row = zr.mean(axis=1)            # over Y, per X
+    col = zr.mean(axis=0)            # over X, per Y
+    a = float(row.mean())
+    b = float(row @ xr / (xr @ xr)) if np.any(xr) else 0.0
+    c = float(col @ y / (y @ y)) if np.any(y) else 0.0
+    return (z - (a + b * x)[:, None]) - (c * y)[None, :]
+
+
+def areal_parameters(result) -> dict:
+    """The ISO 25178-2 height parameters (Sa, Sq, Sp, Sv, Sz, Ssk, Sku) of the ground
+    region (ground_columns over the whole length), computed by surfalize on the S-F
+    surface: no S-filter (the cell is the lateral resolution), the F-operator the
+    least-squares mean plane of the region (level_rows, surfalize's level()), no
+    L-filter.  Lengths in um; untouched columns between strokes are masked out."""
+    sf = _surfalize()
+    h = result.heights_m
+    dx, dy = result.si["dx_m"], result.si["dy_m"]
+    under = ground_columns(result)
+    idx = np.flatnonzero(under)
+    if idx.size == 0:
+        return {"surface_sa_um": None, "surface_sq_um": None, "surface_sz_um": None,
+                "surface_areal": None}
+    lo, hi = int(idx[0]), int(idx[-1]) + 1
+    keep = under[lo:hi]
+    dev = level_rows(h[lo:hi] * 1e6, np.flatnonzero(keep), dx * 1e6, dy * 1e6)
+    mask = None
+    if not keep.all():
+        mask = np.broadcast_to(~keep[:, None], dev.shape).copy()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = _surface_um(sf, dev, dx, dy, mask=mask).height_parameters()
+    v = {k: (float(x) if np.isfinite(x) else None) for k, x in p.items()}
+    return {
+        "surface_sa_um": v["Sa"], "surface_sq_um": v["Sq"], "surface_sz_um": v["Sz"],
+        "surface_areal": {
+            "Sa_um": v["Sa"], "Sq_um": v["Sq"], "Sp_um": v["Sp"], "Sv_um": v["Sv"],
+            "Sz_um": v["Sz"], "Ssk": v["Ssk"], "Sku": v["Sku"],
+            "region_x_mm": [round(lo * dx * 1e3, 9), round(hi * dx * 1e3, 9)],
+            "region_y_mm": [0.0, round(h.shape[1] * dy * 1e3, 9)],
+            "region_cells": int(keep.sum()) * h.shape[1],
+            "region": "the ground region: the z-buffer columns the wheel passed over in some "
+                      "stroke (X), the whole length (Y)" +
+                      ("; columns between strokes the wheel did not reach masked out"
+                       if mask is not None else ""),
+            "method": f"ISO 25178-2 height parameters by surfalize {sf.__version__} "
+                      "(Surface.height_parameters) of the S-F surface: no S-filter, the "
+                      "least-squares mean plane of the region removed (as Surface.level()), "
+                      "no L-filter; heights in um, as in surface.x3p",
+        },
+    }
 
 
 def profile_column(result) -> int:
