@@ -242,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     gapmake.register(sub)
     from .cnc import cli as cnccli
     cnccli.register(sub)
+    from . import sweep
+    sweep.register(sub)
     args = ap.parse_args(argv)
     _interrupt_on_signals()
     try:
