@@ -1,7 +1,9 @@
 """surface.x3p (ISO 25178-72) in every ./grind sim run folder, and the ISO 25178-2 height
-parameters of the ground region in summary.json: the file read back (by surfalize, and
-its main.xml by hand) against surface.gsf and the z-buffer, the parameters against an
-independent numpy computation over the same region."""
+parameters of the ground region in summary.json: the file read back (by surfalize, as a
+metrology user opens it, and its main.xml and data by hand) against surface.gsf and the
+z-buffer; the parameters against an independent numpy computation over the same region
+(lstsq plane on the float64 z-buffer) and against surfalize's own level() and
+height_parameters() of that region of the file."""
 
 from __future__ import annotations
 
@@ -134,13 +136,20 @@ def test_areal_parameters_are_those_of_the_ground_region(tmp_path, case):
     # the region matters: over the whole surface the untouched wavy margins dominate
     whole = _independent_parameters(zbuf, list(range(zbuf.shape[0])), 1e-3, 1e-5)
     assert whole["Sa"] > 10 * want["Sa"]
-    # what a user gets in surfalize from surface.x3p: the region levelled by its level()
+    # What a metrology user gets from surface.x3p in surfalize: the region (the columns
+    # between strokes masked), levelled by its level(), its height parameters.  The file
+    # holds float32 heights (about 1e-6 um apart from the z-buffer's), hence rel 1e-4.
     s = _load(out / "surface.x3p")
-    region = s.data[cols]
+    lo, hi = cols[0], cols[-1] + 1
+    mask = np.ones((hi - lo, s.data.shape[1]), dtype=bool)
+    mask[np.array(cols) - lo] = False
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        lev = surfalize.Surface(region, s.step_x, s.step_y).level().height_parameters()
-    if case == "one":     # contiguous: the same surface (float32 heights: ~1e-7 um apart)
-        for k in want:
-            assert lev[k] == pytest.approx(want[k], rel=1e-4, abs=1e-6), (k, lev[k], want[k])
+        region = surfalize.Surface(s.data[lo:hi], s.step_x, s.step_y,
+                                   mask=mask if mask.any() else None)
+        lev = region.level().height_parameters()
+    names = {"Sa": "Sa_um", "Sq": "Sq_um", "Sz": "Sz_um", "Sp": "Sp_um", "Sv": "Sv_um",
+             "Ssk": "Ssk", "Sku": "Sku"}
+    for k, name in names.items():
+        assert a[name] == pytest.approx(lev[k], rel=1e-4, abs=1e-6), (k, a, lev)

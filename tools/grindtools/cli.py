@@ -50,7 +50,7 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
             "  DIR/summary.json   steady-state means (fn_mean_N, ft_mean_N, torque_mean_Nm,\n"
             "                     mrr_mean_mm3_per_s), removed_volume_mm3, per-pass figures\n"
             "  DIR/surface.gsf    final z-buffer (Gwyddion Simple Field, metres)\n"
-            "  DIR/surface.x3p    the same, ISO 25178-72 (surfalize, MountainsMap ...); the\n"
+            "  DIR/surface.x3p    the same, ISO 25178-72 (opens in surfalize, MountainsMap); the\n"
             "                     ISO 25178 Sa, Sq, Sz ... of the ground region in summary.json\n"
             "  DIR/surface.png    picture of it; surface_render.png a shaded relief (Fig. 6)\n"
             "  DIR/waviness.csv   waviness profile along Y (ISO 16610-21 Gaussian filter),\n"
@@ -116,24 +116,13 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
     summary.json (with the ISO 25178 height parameters of the ground region added to
     summ), surface.gsf, surface.x3p, waviness.csv and the pictures (surface, shaded
     relief, forces, waviness); label is added to the pictures' titles."""
-    from . import outputs
-    dx, dy = res.si["dx_m"], res.si["dy_m"]
-    outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
-    x3p = outputs.write_x3p_in_background(tmp / "surface.x3p", res.heights_m, dx, dy,
-                                          f"libgrind surface{label}")   # on the other core
-    try:
-        summ.update(outputs.areal_parameters(res))
-        outputs.write_json(tmp / "summary.json", summ)
-        _write_series_and_pictures(tmp, res, summ, cfg, label, pictures)
-    finally:
-        x3p.wait()
-
-
-def _write_series_and_pictures(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str,
-                               pictures: bool) -> None:
     from . import outputs, plots
     dx, dy = res.si["dx_m"], res.si["dy_m"]
     outputs.write_forces_csv(tmp / "forces.csv", res.records)
+    summ.update(outputs.areal_parameters(res))
+    outputs.write_json(tmp / "summary.json", summ)
+    outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
+    outputs.write_x3p(tmp / "surface.x3p", res.heights_m, dx, dy, f"libgrind surface{label}")
     w = outputs.waviness_of(res)
     if w is not None:
         outputs.write_waviness_csv(tmp / "waviness.csv", w)

@@ -174,78 +174,28 @@ def read_gsf(path: Path) -> tuple[dict[str, str], np.ndarray]:
 
 
 # surface.x3p: ISO 25178-72 (XML main.xml, binary heights, MD5 checksums in a zip), written
-# by surfalize (the maintained Python surface-metrology package a user would open it with),
-# and the ISO 25178-2 height parameters of the ground region, computed by surfalize.
-# surfalize works in um: heights and spacings are handed to it in um, and its writer stores
-# metres in the file, as the standard asks.
-
-def _surfalize():
-    """surfalize, imported on first use (it costs about 0.45 s on top of matplotlib and
-    scipy, most of it pandas, which its package imports), with matplotlib on Agg."""
-    import sys
-    if "surfalize" not in sys.modules:
-        import matplotlib
-        matplotlib.use("Agg")   # surfalize imports pyplot: no window system here
-    import surfalize
-    return surfalize
-
-
-def _surface_um(sf, z_um: np.ndarray, dx_m: float, dy_m: float, **kw):
-    """A surfalize Surface of z_um [X rows, Y columns]: its x axis (the array's columns,
-    the fastest index in the file) the table feed Y, its y axis the traverse X, as in
-    surface.gsf.  The cells are not square (dy << dx); surfalize warns about that for its
-    spacing-dependent parameters, not the height parameters and files used here."""
-    import warnings
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="The surface has different pixel size")
-        return sf.Surface(z_um, dy_m * 1e6, dx_m * 1e6, **kw)
-
+# by x3pio (a maintained, numpy-only reader and writer of the standard), and the ISO 25178-2
+# height parameters of the ground region.  Why not surfalize, the surface-metrology package
+# a user opens the file with: importing it costs about 1.8 s here (its package imports
+# scipy.signal, scipy.interpolate and pandas), more than a whole ./grind sim of the
+# reference pass may take; x3pio costs 0.06 s.  tests/py/test_x3p.py opens the file with
+# surfalize and holds these parameters equal to what surfalize computes from it.
 
 def write_x3p(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
-    """The z-buffer as ISO 25178-72 (.x3p), written by surfalize: x along the feed Y (the
-    long side), y along the traverse X, heights in metres relative to the original top
-    face as 32-bit floats, the same values as surface.gsf (the z-buffer is float32 in the
-    library's cells anyway; doubles would double the time for no information)."""
-    sf = _surfalize()
-    s = _surface_um(sf, heights_m * 1e6, dx_m, dy_m,
-                    metadata={"InstrumentManufacturer": "libgrind",
-                              "InstrumentModel": "surface-grinding simulator (z-buffer)",
-                              "InstrumentSerial": "not available",
-                              "InstrumentVersion": "not available",
-                              "ProbingSystemType": "Software",
-                              "ProbingSystemIdentification": "libgrind z-buffer"})
-    s.save(Path(path), dtype="F", comment=title)
-
-
-class Background:
-    """fn(*args) in a thread, for a file write that spends its time in code that releases
-    the GIL (zlib, MD5, numpy): surface.x3p is deflated while the pictures are drawn, on
-    the other core.  wait() returns when it is done and raises what it raised."""
-
-    def __init__(self, fn: Callable, *args):
-        import threading
-        self._error: BaseException | None = None
-
-        def run() -> None:
-            try:
-                fn(*args)
-            except BaseException as e:   # handed to wait(), in the caller's thread
-                self._error = e
-        self._thread = threading.Thread(target=run, name=f"write {fn.__name__}", daemon=True)
-        self._thread.start()
-
-    def wait(self) -> None:
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-
-
-def write_x3p_in_background(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float,
-                            title: str) -> Background:
-    """write_x3p in a thread (Background); surfalize is imported first, here, so that no
-    two threads import at once."""
-    _surfalize()
-    return Background(write_x3p, path, heights_m, dx_m, dy_m, title)
+    """The z-buffer as ISO 25178-72 (.x3p, revision 2017/Amd 1), written by x3pio: x along
+    the feed Y (the long side, the fastest index), y along the traverse X, as in
+    surface.gsf; heights in metres relative to the original top face, as 32-bit floats,
+    the values of surface.gsf (doubles would take twice the time and space for digits the
+    model does not have)."""
+    import x3pio
+    meta = x3pio.Metadata(
+        creator="libgrind",
+        instrument=x3pio.Instrument("libgrind", "surface-grinding simulator (z-buffer)",
+                                    "not available", "not available"),
+        probing_system=x3pio.ProbingSystem(x3pio.ProbingType.SOFTWARE, "libgrind z-buffer"),
+        comment=title)
+    x3pio.write(Path(path), heights_m, x_scale=dy_m, y_scale=dx_m,
+                z_type=x3pio.DataType.FLOAT32, metadata=meta)
 
 
 def ground_columns(result) -> np.ndarray:
@@ -265,10 +215,10 @@ def ground_columns(result) -> np.ndarray:
 
 def level_rows(z: np.ndarray, rows: np.ndarray, dx: float, dy: float) -> np.ndarray:
     """z [rows of X, columns of Y] minus its least-squares plane a + b x + c y fitted over
-    the given rows (all columns): surfalize's Surface.level() (a first-order polynomial by
-    least squares over the valid points) in closed form.  The points are a product set
-    (rows x columns), so with centred coordinates the normal equations are diagonal; this
-    costs three passes over the data where level() costs about 0.6 s on the reference
+    the given rows (all columns): what surfalize's Surface.level() does (a first-order
+    polynomial by least squares over the valid points), in closed form.  The points are a
+    product set (rows x columns), so with centred coordinates the normal equations are
+    diagonal: three passes over the data, where level() takes 0.26 s on the reference
     pass's ground region."""
     x = np.arange(z.shape[0]) * dx
     x = x - x[rows].mean()
@@ -283,13 +233,28 @@ def level_rows(z: np.ndarray, rows: np.ndarray, dx: float, dy: float) -> np.ndar
     return (z - (a + b * x)[:, None]) - (c * y)[None, :]
 
 
+def height_parameters(dev: np.ndarray) -> dict[str, float | None]:
+    """ISO 25178-2's height parameters of the S-F surface dev (any unit, every value
+    valid), taken about its mean as surfalize's Surface.height_parameters does: Sa the mean
+    absolute height, Sq the root mean square, Sp the highest peak, Sv the deepest valley
+    (positive), Sz = Sp + Sv, Ssk = mean(z^3) / Sq^3, Sku = mean(z^4) / Sq^4 (None when
+    Sq = 0)."""
+    z = dev - dev.mean()
+    z2 = z * z
+    sq = math.sqrt(float(z2.mean()))
+    sp, sv = float(z.max()), float(-z.min())
+    ssk = float((z2 * z).mean()) / sq ** 3 if sq > 0 else None
+    sku = float((z2 * z2).mean()) / sq ** 4 if sq > 0 else None
+    return {"Sa": float(np.abs(z).mean()), "Sq": sq, "Sp": sp, "Sv": sv, "Sz": sp + sv,
+            "Ssk": ssk, "Sku": sku}
+
+
 def areal_parameters(result) -> dict:
     """The ISO 25178-2 height parameters (Sa, Sq, Sp, Sv, Sz, Ssk, Sku) of the ground
-    region (ground_columns over the whole length), computed by surfalize on the S-F
-    surface: no S-filter (the cell is the lateral resolution), the F-operator the
-    least-squares mean plane of the region (level_rows, surfalize's level()), no
-    L-filter.  Lengths in um; untouched columns between strokes are masked out."""
-    sf = _surfalize()
+    region (ground_columns over the whole length) as the S-F surface: no S-filter (the
+    cell is the lateral resolution), the F-operator the least-squares mean plane of the
+    region (level_rows, surfalize's level()), no L-filter.  Lengths in um; columns between
+    strokes that the wheel never reached are left out."""
     h = result.heights_m
     dx, dy = result.si["dx_m"], result.si["dy_m"]
     under = ground_columns(result)
@@ -298,14 +263,10 @@ def areal_parameters(result) -> dict:
         return {"surface_sa_um": None, "surface_sq_um": None, "surface_sz_um": None,
                 "surface_areal": None}
     lo, hi = int(idx[0]), int(idx[-1]) + 1
-    keep = under[lo:hi]
-    dev = level_rows(h[lo:hi] * 1e6, np.flatnonzero(keep), dx * 1e6, dy * 1e6)
-    mask = None
-    if not keep.all():
-        mask = np.broadcast_to(~keep[:, None], dev.shape).copy()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = _surface_um(sf, dev, dx, dy, mask=mask).height_parameters()
-    v = {k: (float(x) if np.isfinite(x) else None) for k, x in p.items()}
+    keep = np.flatnonzero(under[lo:hi])
+    dev = level_rows(h[lo:hi] * 1e6, keep, dx * 1e6, dy * 1e6)
+    gaps = keep.size < hi - lo
+    v = height_parameters(dev[keep] if gaps else dev)
     return {
         "surface_sa_um": v["Sa"], "surface_sq_um": v["Sq"], "surface_sz_um": v["Sz"],
         "surface_areal": {
@@ -313,15 +274,15 @@ def areal_parameters(result) -> dict:
             "Sz_um": v["Sz"], "Ssk": v["Ssk"], "Sku": v["Sku"],
             "region_x_mm": [round(lo * dx * 1e3, 9), round(hi * dx * 1e3, 9)],
             "region_y_mm": [0.0, round(h.shape[1] * dy * 1e3, 9)],
-            "region_cells": int(keep.sum()) * h.shape[1],
+            "region_cells": int(keep.size) * h.shape[1],
             "region": "the ground region: the z-buffer columns the wheel passed over in some "
                       "stroke (X), the whole length (Y)" +
-                      ("; columns between strokes the wheel did not reach masked out"
-                       if mask is not None else ""),
-            "method": f"ISO 25178-2 height parameters by surfalize {sf.__version__} "
-                      "(Surface.height_parameters) of the S-F surface: no S-filter, the "
-                      "least-squares mean plane of the region removed (as Surface.level()), "
-                      "no L-filter; heights in um, as in surface.x3p",
+                      ("; columns between strokes the wheel did not reach left out"
+                       if gaps else ""),
+            "method": "ISO 25178-2 height parameters of the S-F surface: no S-filter, the "
+                      "region's least-squares mean plane removed (as surfalize's "
+                      "Surface.level()), no L-filter; about the mean as surfalize's "
+                      "height_parameters(); heights in um",
         },
     }
 
