@@ -153,3 +153,33 @@ def test_areal_parameters_are_those_of_the_ground_region(tmp_path, case):
              "Ssk": "Ssk", "Sku": "Sku"}
     for k, name in names.items():
         assert a[name] == pytest.approx(lev[k], rel=1e-4, abs=1e-6), (k, a, lev)
+
+
+def test_areal_parameters_do_not_depend_on_blas_threads():
+    # A Dask worker runs with one BLAS thread, ./grind sim with as many as there are cores:
+    # a sweep's point and ./grind sim of it must give the same figures to the last digit.
+    import subprocess
+    import sys
+    from conftest import ROOT
+    code = """if True:
+        import json, types
+        import numpy as np
+        from grindtools import outputs
+        rng = np.random.default_rng(7)
+        y = np.arange(26000) * 1e-5
+        h = -9.3e-6 + 1e-8 * rng.standard_normal((80, 26000)) + 2e-9 * np.sin(y / 3e-3)
+        st = lambda x: types.SimpleNamespace(stroke=types.SimpleNamespace(x_mm=x))
+        res = types.SimpleNamespace(heights_m=h, passes=[st(0.0), st(23.0)],
+                                    si={"dx_m": 1e-3, "dy_m": 1e-5, "wheel_width_m": 0.057})
+        print(json.dumps(outputs.areal_parameters(res)["surface_areal"]))"""
+    out = []
+    for threads in ("1", "2"):
+        env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin",
+               "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads,
+               "MKL_NUM_THREADS": threads}
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env=env, timeout=120)
+        assert r.returncode == 0, r.stderr
+        out.append(r.stdout)
+    assert out[0] == out[1]
+    assert json.loads(out[0])["region_x_mm"] == [0.0, 80.0]

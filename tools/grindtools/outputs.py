@@ -228,8 +228,10 @@ def level_rows(z: np.ndarray, rows: np.ndarray, dx: float, dy: float) -> np.ndar
     row = zr.mean(axis=1)            # over Y, per X
     col = zr.mean(axis=0)            # over X, per Y
     a = float(row.mean())
-    b = float(row @ xr / (xr @ xr)) if np.any(xr) else 0.0
-    c = float(col @ y / (y @ y)) if np.any(y) else 0.0
+    # sums by numpy, not dot products by BLAS: its threads (one in a Dask worker) would
+    # change the order of the additions, and the last digits with it
+    b = float(np.sum(row * xr) / np.sum(xr * xr)) if np.any(xr) else 0.0
+    c = float(np.sum(col * y) / np.sum(y * y)) if np.any(y) else 0.0
     return (z - (a + b * x)[:, None]) - (c * y)[None, :]
 
 
