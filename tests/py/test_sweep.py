@@ -63,36 +63,54 @@ def _done_folders(out: Path) -> dict[str, tuple[int, int]]:
 
 
 def test_grid_table_equals_sim_runs_and_eq13(tmp_path):
-    spec = _spec(tmp_path, RIGID_SHORT + """
+    # a 2 x 2 grid crossed with two points: rigid passes (eq. 13) and the default contact
+    # (a surface that is not flat: its areal parameters are more than rounding noise)
+    spec = _spec(tmp_path, """
+[set]
+"workpiece.length_mm" = 30.0
+"workpiece.width_mm" = 57.0
+"programme.infeed_mm" = 0.01
 [grid]
 "wheel.speed_rpm" = [1277, 1490]
 "programme.table_speed_m_per_min" = [5, 20]
+[[point]]
+name = "rigid"
+"force.contact_stiffness_N_per_um" = inf
+[[point]]
+name = "soft"
+"force.contact_stiffness_N_per_um" = 200.0
 """)
     out = tmp_path / "sweep"
     r = grind_cli("sweep", str(spec), "--out", str(out), "--workers", "2")
     assert r.returncode == 0, r.stderr
     rows = _table(out)
-    assert [(float(x["wheel.speed_rpm"]), float(x["programme.table_speed_m_per_min"]))
-            for x in rows] == [(1277, 5), (1277, 20), (1490, 5), (1490, 20)]
+    assert [(x["force.contact_stiffness_N_per_um"], float(x["wheel.speed_rpm"]),
+             float(x["programme.table_speed_m_per_min"])) for x in rows] == \
+        [(k, rpm, vw) for k in ("inf", "200.0") for rpm in (1277, 1490) for vw in (5, 20)]
     assert all(x["status"] == "done" and x["error"] == "" for x in rows)
     assert json.loads((out / "failed.json").read_text()) == []
     assert (out / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for x in rows:
+        k = x["force.contact_stiffness_N_per_um"]
         rpm, vw = float(x["wheel.speed_rpm"]), float(x["programme.table_speed_m_per_min"])
-        # eq. 13 of the paper (a rigid pass): the table's mean forces
-        assert float(x["fn_mean_N"]) == pytest.approx(eq13_fn(0.01, vw, rpm), rel=0.01)
-        assert float(x["ft_mean_N"]) == pytest.approx(eq13_fn(0.01, vw, rpm) / MU, rel=0.01)
+        if k == "inf":    # eq. 13 of the paper (a rigid pass): the table's mean forces
+            assert float(x["fn_mean_N"]) == pytest.approx(eq13_fn(0.01, vw, rpm), rel=0.01)
+            assert float(x["ft_mean_N"]) == pytest.approx(eq13_fn(0.01, vw, rpm) / MU, rel=0.01)
+        else:
+            assert float(x["fn_mean_N"]) < 0.97 * eq13_fn(0.01, vw, rpm)   # the contact yields
+            assert float(x["surface_sa_um"]) > 1e-3
         # an independent ./grind sim of the same point: the same figures, the same files
-        one = tmp_path / f"sim_{rpm:g}_{vw:g}"
-        s = grind_cli("sim", "--out", str(one), "--quiet", "--contact-stiffness-N-per-um", "inf",
+        one = tmp_path / f"sim_{k}_{rpm:g}_{vw:g}"
+        s = grind_cli("sim", "--out", str(one), "--quiet", "--contact-stiffness-N-per-um", k,
                       "--workpiece-length-mm", "30", "--workpiece-width-mm", "57",
                       "--infeed-mm", "0.01", "--wheel-rpm", str(rpm),
                       "--table-speed-m-per-min", str(vw))
         assert s.returncode == 0, s.stderr
         summ = json.loads((one / "summary.json").read_text())
-        for k in ("fn_mean_N", "ft_mean_N", "torque_mean_Nm", "mrr_mean_mm3_per_s",
-                  "removed_volume_mm3", "actual_infeed_um", "surface_sa_um", "steps"):
-            assert float(x[k]) == summ[k], (x["point"], k, x[k], summ[k])
+        for f in ("fn_mean_N", "ft_mean_N", "torque_mean_Nm", "mrr_mean_mm3_per_s",
+                  "removed_volume_mm3", "actual_infeed_um", "contact_deflection_mean_um",
+                  "surface_sa_um", "surface_sq_um", "surface_sz_um", "steps"):
+            assert float(x[f]) == summ[f], (x["point"], f, x[f], summ[f])
         point = out / "points" / x["point"]
         assert sorted(p.name for p in point.iterdir()) == sorted(p.name for p in one.iterdir())
         assert json.loads((point / "summary.json").read_text())["config"] == summ["config"]
