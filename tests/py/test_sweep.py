@@ -52,6 +52,33 @@ def _main(argv: list[str]) -> int:
             signal.signal(g, h)
 
 
+def _descendants(pid: int) -> list[int]:
+    """The processes under pid (from /proc), not counting zombies."""
+    kids: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if fields[0] != "Z":
+                kids.setdefault(int(fields[1]), []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        for c in kids.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def _done_folders(out: Path) -> dict[str, tuple[int, int]]:
     """Complete point folders (visible, with summary.json): name -> (folder inode,
     summary.json's mtime in ns), which a rerun of the point would change."""
@@ -184,6 +211,7 @@ def test_an_interrupted_sweep_resumes_without_redoing_a_point(tmp_path, sig):
         assert p.poll() is None, p.communicate()[1]
         assert time.monotonic() - t0 < 300, "no point finished in 300 s"
         time.sleep(0.1)
+    children = _descendants(p.pid)       # the local cluster's worker processes
     p.send_signal(getattr(signal, sig))
     _, err = p.communicate(timeout=120)
     if sig == "SIGTERM":
@@ -191,7 +219,10 @@ def test_an_interrupted_sweep_resumes_without_redoing_a_point(tmp_path, sig):
         assert "Traceback" not in err, err
     else:
         assert p.returncode == -signal.SIGKILL
-    time.sleep(1.0)                      # a killed sweep's workers exit with it
+    t0 = time.monotonic()                # a killed sweep's workers exit with it
+    while [c for c in children if _alive(c)]:
+        assert time.monotonic() - t0 < 60, "the workers outlive the sweep"
+        time.sleep(0.1)
     before = _done_folders(out)
     assert 1 <= len(before) < 8, f"{len(before)} points done before the resume"
 

@@ -90,6 +90,7 @@ class Spec:
     points: list[Point]
     swept: list[str]                  # keys that vary between points: [[point]]'s, [grid]'s
     grid_keys: list[str]              # [grid]'s, in SPEC order
+    description: str
     plot: str
     digest: str                       # what a resumed sweep must match
     identity: dict                    # what the digest is made of (for the refusal's detail)
@@ -298,7 +299,8 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
     }
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str)
                             .encode()).hexdigest()
-    return Spec(p, files, points, swept, list(grid), plot, digest, identity)
+    return Spec(p, files, points, swept, list(grid), raw.get("description", ""), plot,
+                digest, identity)
 
 
 def sim_argv(spec: Spec, pt: Point, out: Path) -> list[str]:
@@ -346,9 +348,17 @@ def _difference(old: dict, new: dict) -> str:
 
 
 def _jsonable(obj: Any) -> Any:
-    """inf and nan as strings (JSON has neither), so that a read-back compares equal."""
-    return json.loads(json.dumps(obj, default=str).replace("Infinity", '"inf"')
-                      .replace("NaN", '"nan"'))
+    """obj as JSON holds it (inf and nan as strings: JSON has neither; other values that
+    are not JSON as str), so that what sweep.json read back compares equal."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    return str(obj)
 
 
 LOCK = ".sweep.lock"
@@ -392,6 +402,7 @@ def prepare_dir(spec: Spec, out: Path) -> list[str]:
     if not meta.is_file():
         _write_atomic(meta, json.dumps({
             "libgrind_sweep": FORMAT, "spec": str(spec.path.resolve()), "hash": spec.digest,
+            "description": spec.description,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "swept_keys": spec.swept,
             "points": [{"name": pt.name, "values": _jsonable(pt.values),
                         "command": "./grind sim " + " ".join(
@@ -729,6 +740,9 @@ def _run(spec: Spec, out: Path, args: argparse.Namespace) -> int:
         _say(args, f"sweep: interrupted after {wall:.1f} s: {ok} of {n} points done; the "
                    f"table so far in {out}/sweep.csv; run the same command again to resume")
         return 130
+    if failed and ok == 0:
+        first = next(pt.name for pt in spec.points if pt.name in failed)
+        _say(args, f"sweep: every point failed; the first, {first}: {failed[first]}")
     _say(args, f"sweep: {ok} of {n} points done, {len(failed)} failed, in {wall:.1f} s; "
                f"{out}/sweep.csv" + ("" if why else f", {out}/sweep.png") +
                (f", failures in {out}/failed.json" if failed else "") +
@@ -753,8 +767,11 @@ def _execute(spec: Spec, out: Path, todo: list[Point], failed: dict[str, str],
                                 f"there ({type(e).__name__}: {e})") from None
         else:
             nw = min(args.workers or _cores(), len(todo))
+            # the workers' own log (silence_logs) to critical only: a worker's heartbeat
+            # to a scheduler that is already closing is logged as an error with a
+            # traceback; a point's failure comes back through its future, not the log
             cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
             client = Client(cluster)
         workers = client.scheduler_info().get("workers", {})
         where = args.scheduler or "a local cluster"
@@ -807,6 +824,9 @@ def _execute(spec: Spec, out: Path, todo: list[Point], failed: dict[str, str],
     finally:
         if bar is not None:
             bar.close()
+        # what the cluster says while it is taken down (streams closed under a running
+        # task, a worker killed) is not the sweep's business: the table says what ran
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
         try:
             if client is not None:
                 client.close(timeout=10)
