@@ -1,4 +1,4 @@
-"""Writing a run's results: forces.csv, summary.json, the surface (.gsf + .npy) and pictures.
+"""Writing a run's results: forces.csv, summary.json, the surface (.gsf, .x3p) and pictures.
 
 Everything is written into a staging folder beside the destination and moved into place
 only when complete, so a failed run never leaves a half-written result over an earlier one.
@@ -8,6 +8,7 @@ Shop units appear here, at the edge, and in every column or key name.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -170,6 +171,122 @@ def read_gsf(path: Path) -> tuple[dict[str, str], np.ndarray]:
     xres, yres = int(meta["XRes"]), int(meta["YRes"])
     data = np.frombuffer(raw[start:start + 4 * xres * yres], dtype="<f4").reshape(yres, xres)
     return meta, data
+
+
+# surface.x3p: ISO 25178-72 (XML main.xml, binary heights, MD5 checksums in a zip), written
+# by x3pio (a maintained, numpy-only reader and writer of the standard), and the ISO 25178-2
+# height parameters of the ground region.  Why not surfalize, the surface-metrology package
+# a user opens the file with: importing it costs about 1.8 s here (its package imports
+# scipy.signal, scipy.interpolate and pandas), more than a whole ./grind sim of the
+# reference pass may take; x3pio costs 0.06 s.  tests/py/test_x3p.py opens the file with
+# surfalize and holds these parameters equal to what surfalize computes from it.
+
+def write_x3p(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
+    """The z-buffer as ISO 25178-72 (.x3p, revision 2017/Amd 1), written by x3pio: x along
+    the feed Y (the long side, the fastest index), y along the traverse X, as in
+    surface.gsf; heights in metres relative to the original top face, as 32-bit floats,
+    the values of surface.gsf (doubles would take twice the time and space for digits the
+    model does not have)."""
+    import x3pio
+    meta = x3pio.Metadata(
+        creator="libgrind",
+        instrument=x3pio.Instrument("libgrind", "surface-grinding simulator (z-buffer)",
+                                    "not available", "not available"),
+        probing_system=x3pio.ProbingSystem(x3pio.ProbingType.SOFTWARE, "libgrind z-buffer"),
+        comment=title)
+    x3pio.write(Path(path), heights_m, x_scale=dy_m, y_scale=dx_m,
+                z_type=x3pio.DataType.FLOAT32, metadata=meta)
+
+
+def ground_columns(result) -> np.ndarray:
+    """Which z-buffer columns (X) the wheel passed over in some stroke, as a boolean array
+    [nx]: the columns the library engages, lround(x / dx) and the next wheel_cols =
+    round(b / dx) (engage.c, model.c).  A stroke crosses the whole length, so the ground
+    region is these columns over every row along Y."""
+    nx = result.heights_m.shape[0]
+    dx = result.si["dx_m"]
+    cols = min(nx, max(1, int(math.floor(result.si["wheel_width_m"] / dx + 0.5))))
+    under = np.zeros(nx, dtype=bool)
+    for p in result.passes:
+        ix0 = int(math.floor(p.stroke.x_mm * 1e-3 / dx + 0.5))
+        under[max(ix0, 0):max(0, min(ix0 + cols, nx))] = True
+    return under
+
+
+def level_rows(z: np.ndarray, rows: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    """z [rows of X, columns of Y] minus its least-squares plane a + b x + c y fitted over
+    the given rows (all columns): what surfalize's Surface.level() does (a first-order
+    polynomial by least squares over the valid points), in closed form.  The points are a
+    product set (rows x columns), so with centred coordinates the normal equations are
+    diagonal: three passes over the data, where level() takes 0.26 s on the reference
+    pass's ground region."""
+    x = np.arange(z.shape[0]) * dx
+    x = x - x[rows].mean()
+    y = (np.arange(z.shape[1]) - 0.5 * (z.shape[1] - 1)) * dy
+    zr = z if rows.size == z.shape[0] else z[rows]
+    xr = x[rows]
+    row = zr.mean(axis=1)            # over Y, per X
+    col = zr.mean(axis=0)            # over X, per Y
+    a = float(row.mean())
+    # sums by numpy, not dot products by BLAS: its threads (one in a Dask worker) would
+    # change the order of the additions, and the last digits with it
+    b = float(np.sum(row * xr) / np.sum(xr * xr)) if np.any(xr) else 0.0
+    c = float(np.sum(col * y) / np.sum(y * y)) if np.any(y) else 0.0
+    return (z - (a + b * x)[:, None]) - (c * y)[None, :]
+
+
+def height_parameters(dev: np.ndarray) -> dict[str, float | None]:
+    """ISO 25178-2's height parameters of the S-F surface dev (any unit, every value
+    valid), taken about its mean as surfalize's Surface.height_parameters does: Sa the mean
+    absolute height, Sq the root mean square, Sp the highest peak, Sv the deepest valley
+    (positive), Sz = Sp + Sv, Ssk = mean(z^3) / Sq^3, Sku = mean(z^4) / Sq^4 (None when
+    Sq = 0)."""
+    z = dev - dev.mean()
+    z2 = z * z
+    sq = math.sqrt(float(z2.mean()))
+    sp, sv = float(z.max()), float(-z.min())
+    ssk = float((z2 * z).mean()) / sq ** 3 if sq > 0 else None
+    sku = float((z2 * z2).mean()) / sq ** 4 if sq > 0 else None
+    return {"Sa": float(np.abs(z).mean()), "Sq": sq, "Sp": sp, "Sv": sv, "Sz": sp + sv,
+            "Ssk": ssk, "Sku": sku}
+
+
+def areal_parameters(result) -> dict:
+    """The ISO 25178-2 height parameters (Sa, Sq, Sp, Sv, Sz, Ssk, Sku) of the ground
+    region (ground_columns over the whole length) as the S-F surface: no S-filter (the
+    cell is the lateral resolution), the F-operator the least-squares mean plane of the
+    region (level_rows, surfalize's level()), no L-filter.  Lengths in um; columns between
+    strokes that the wheel never reached are left out."""
+    h = result.heights_m
+    dx, dy = result.si["dx_m"], result.si["dy_m"]
+    under = ground_columns(result)
+    idx = np.flatnonzero(under)
+    if idx.size == 0:
+        return {"surface_sa_um": None, "surface_sq_um": None, "surface_sz_um": None,
+                "surface_areal": None}
+    lo, hi = int(idx[0]), int(idx[-1]) + 1
+    keep = np.flatnonzero(under[lo:hi])
+    dev = level_rows(h[lo:hi] * 1e6, keep, dx * 1e6, dy * 1e6)
+    gaps = keep.size < hi - lo
+    v = height_parameters(dev[keep] if gaps else dev)
+    return {
+        "surface_sa_um": v["Sa"], "surface_sq_um": v["Sq"], "surface_sz_um": v["Sz"],
+        "surface_areal": {
+            "Sa_um": v["Sa"], "Sq_um": v["Sq"], "Sp_um": v["Sp"], "Sv_um": v["Sv"],
+            "Sz_um": v["Sz"], "Ssk": v["Ssk"], "Sku": v["Sku"],
+            "region_x_mm": [round(lo * dx * 1e3, 9), round(hi * dx * 1e3, 9)],
+            "region_y_mm": [0.0, round(h.shape[1] * dy * 1e3, 9)],
+            "region_cells": int(keep.size) * h.shape[1],
+            "region": "the ground region: the z-buffer columns the wheel passed over in some "
+                      "stroke (X), the whole length (Y)" +
+                      ("; columns between strokes the wheel did not reach left out"
+                       if gaps else ""),
+            "method": "ISO 25178-2 height parameters of the S-F surface: no S-filter, the "
+                      "region's least-squares mean plane removed (as surfalize's "
+                      "Surface.level()), no L-filter; about the mean as surfalize's "
+                      "height_parameters(); heights in um",
+        },
+    }
 
 
 def profile_column(result) -> int:
