@@ -12,8 +12,11 @@ SIGKILL after a grace period), and waits for them.
 from __future__ import annotations
 
 import ctypes
+import os
+import shutil
 import signal
 import subprocess
+from pathlib import Path
 
 PR_SET_PDEATHSIG = 1
 _libc = None
@@ -72,3 +75,17 @@ def interrupt_on_signals() -> None:
         raise KeyboardInterrupt(signal.Signals(signum).name)
     for s in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, raise_interrupt)
+
+
+def runner(staging: Path, body) -> int:
+    """A namespace runner's main: body() with SIGTERM/SIGHUP as interrupts; interrupted,
+    130, and when the front end that started it is gone (killed: nobody will read it) the
+    staging folder removed too."""
+    interrupt_on_signals()
+    parent = os.getppid()
+    try:
+        return body()
+    except KeyboardInterrupt:
+        if os.getppid() != parent:
+            shutil.rmtree(staging, ignore_errors=True)
+        return 130

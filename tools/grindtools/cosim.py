@@ -959,14 +959,7 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--hostile", type=int, default=0)
     ap.add_argument("--log-fail", default="")
     a = ap.parse_args(argv)
-    children.interrupt_on_signals()   # a SIGTERM from the front end stops everything cleanly
-    parent = os.getppid()
-    try:
-        return _inside(a)
-    except KeyboardInterrupt:
-        if os.getppid() != parent:   # the front end is gone (killed): nobody reads the staging
-            shutil.rmtree(a.inside, ignore_errors=True)
-        return 130
+    return children.runner(a.inside, lambda: _inside(a))
 
 
 def _inside(a) -> int:

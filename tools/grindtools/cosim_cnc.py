@@ -178,16 +178,9 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--dyn-extra", default="[]")
     ap.add_argument("--no-checkpoints", action="store_true")
     a = ap.parse_args(argv)
-    children.interrupt_on_signals()   # a SIGTERM from the front end stops everything cleanly
-    parent = os.getppid()
-    try:
-        return inside(a.inside, a.build, json.loads(a.master), a.timeout_s,
-                      json.loads(a.dyn_extra), not a.no_checkpoints)
-    except KeyboardInterrupt:
-        if os.getppid() != parent:   # the front end is gone (killed): nobody reads the staging
-            import shutil
-            shutil.rmtree(a.inside, ignore_errors=True)
-        return 130
+    return children.runner(a.inside, lambda: inside(
+        a.inside, a.build, json.loads(a.master), a.timeout_s, json.loads(a.dyn_extra),
+        not a.no_checkpoints))
 
 
 if __name__ == "__main__":
