@@ -298,8 +298,14 @@ def test_drives_clock_names_the_silent_node(bus, tmp_path):
     e = result.get("fault")
     assert isinstance(e, CncFault), result
     assert "drives clock: no answer to SYNC" in e.cause and "within 0.5 s" in e.cause
-    for nid, name in ((1, "X traverse"), (2, "Y table"), (3, "Z infeed"), (4, "spindle")):
-        assert f"node {nid} ({name}) TPDO1" in e.cause
+    # the host sends each SYNC's TPDOs node by node (X, Y, Z, spindle; TPDO1, TPDO2), so
+    # a kill can fall inside one SYNC's answers: the silent ones named are a non-empty
+    # tail of that order, each with its axis's name
+    order = [(nid, name, pdo) for nid, name in ((1, "X traverse"), (2, "Y table"),
+                                                (3, "Z infeed"), (4, "spindle"))
+             for pdo in (1, 2)]
+    named = [f"node {nid} ({name}) TPDO{pdo}" in e.cause for nid, name, pdo in order]
+    assert any(named) and named == sorted(named), e.cause
     assert not e.summary["ok"] and 0 < e.summary["cycles_sent"] < e.summary["cycles"]
 
 
