@@ -71,3 +71,26 @@ def test_the_drives_followed_what_the_cnc_commanded(run):
     # are the enabling's): exactly one offset makes every cycle equal
     full = [i for i in range(len(demand) - n + 1) if (demand[i:i + n] == sent).all()]
     assert len(full) == 1, f"offsets where the drives followed the commanded trajectory: {full}"
+
+
+def test_sim_motion_reproduces_the_surface(run, tmp_path):
+    out, _ = run
+    r = grind("sim", "--motion", str(out / "cnc_periods.csv"), "--out", str(tmp_path / "m"),
+              *SETS, "--quiet")
+    assert r.returncode == 0, r.stderr
+    from grindtools import outputs
+    _, h0 = outputs.read_gsf(out / "surface.gsf")
+    _, h1 = outputs.read_gsf(tmp_path / "m" / "surface.gsf")
+    assert np.array_equal(h0, h1)
+
+
+def test_the_can_log_reads_back(run):
+    out, _ = run
+    import can
+    frames = list(can.LogReader(str(out / "can.log")))
+    s = json.loads((out / "summary.json").read_text())
+    syncs = sum(1 for f in frames if f.arbitration_id == 0x080 and not f.is_extended_id)
+    assert syncs == s["cnc"]["drives"]["syncs"] > 1000
+    assert s["cnc"]["canbus"]["logged"] == len(frames)
+    tpdo2 = [f for f in frames if f.arbitration_id == 0x282]       # Y's position actual
+    assert len(tpdo2) == syncs and all(f.dlc == 8 for f in tpdo2)

@@ -106,7 +106,7 @@ def inside(work: Path, build: Path, master: list[str], timeout_s: float,
 
 def run(conf_text: str, work: Path, master: list[str], build: Path | None = None,
         timeout_s: float = 600, dyn_extra: list[str] = (), checkpoints: bool = True,
-        heights0: np.ndarray | None = None, grid: tuple[int, int] | None = None) -> dict:
+        grid: tuple[int, int] | None = None) -> dict:
     """Runs the chain with conf_text as the run configuration in work and master as the
     CNC ("{bus}" in it becomes the bus's URL); returns the facts: the records, the final
     heights, the motion, the daemons' status, the run report, and the offline run of the
