@@ -245,7 +245,7 @@ def test_an_existing_cluster_runs_the_points(tmp_path):
 """)
     out = tmp_path / "sweep"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+                      dashboard_address=":0") as cluster:
         r = grind_cli("sweep", str(spec), "--out", str(out), "--scheduler",
                       cluster.scheduler_address)
         assert r.returncode == 0, r.stderr

@@ -769,9 +769,11 @@ def _execute(spec: Spec, out: Path, todo: list[Point], failed: dict[str, str],
             nw = min(args.workers or _cores(), len(todo))
             # the workers' own log (silence_logs) to critical only: a worker's heartbeat
             # to a scheduler that is already closing is logged as an error with a
-            # traceback; a point's failure comes back through its future, not the log
+            # traceback; a point's failure comes back through its future, not the log.
+            # The scheduler's HTTP server on any free port (None still means 8787 here,
+            # which a second cluster on this machine would find taken, and say so)
             cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
             client = Client(cluster)
         workers = client.scheduler_info().get("workers", {})
         where = args.scheduler or "a local cluster"
