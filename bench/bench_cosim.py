@@ -266,7 +266,8 @@ def rt_programme(seconds: float, period_us: int):
                  "periods": periods, "expected_s": periods * period_us * 1e-6}
 
 
-def realtime(build: Path, seconds: float, period_us: int, hold: int, retries: int) -> dict:
+def realtime(build: Path, seconds: float, period_us: int, hold_ms: float | None,
+             hold_periods: int | None, retries: int) -> dict:
     t0 = cpu_times()
     print(f"  bare loop (grind-bench-rt --bare-only) {seconds:g} s at {period_us} us ...",
           flush=True)
@@ -279,7 +280,8 @@ def realtime(build: Path, seconds: float, period_us: int, hold: int, retries: in
     facts, retried = attempts(
         "real-time cosim",
         lambda: cosim_run(cfg, build, mode="realtime", period_us=period_us,
-                          hold_periods=hold, timeout_s=prog["expected_s"] + 120),
+                          hold_ms=hold_ms, hold_periods=hold_periods,
+                          timeout_s=prog["expected_s"] + 120),
         retries)
     t2 = cpu_times()
     st = facts["status"]
@@ -300,16 +302,51 @@ def realtime(build: Path, seconds: float, period_us: int, hold: int, retries: in
             "misses_recount_agrees": g("rt_misses_recounted_from_samples") == g("deadline_misses"),
             "p50_over_bare": ratio(g("rt_latency_p50_us"), b["latency_p50_us"]),
             "p99_over_bare": ratio(g("rt_latency_p99_us"), b["latency_p99_us"]),
-            "max_over_bare": ratio(g("rt_latency_max_us"), b["latency_max_us"])}
+            "max_over_bare": ratio(g("rt_latency_max_us"), b["latency_max_us"]),
+            "hold_ms": g("rt_hold_ms"), "hold_periods": g("rt_hold_periods"),
+            "latency_hist": g("rt_latency_hist"), "peer_gap_hist": g("rt_peer_gap_hist"),
+            "peer_silence_ms": g("rt_peer_silence_ms"), "message": g("message")}
     steps = int(facts["records"].shape[0]) if facts.get("records") is not None else None
     wall = float(facts["report"]["wall_s"])
-    return {"period_us": period_us, "seconds": seconds, "hold_periods": hold,
+    return {"period_us": period_us, "seconds": seconds, "hold_ms": hold_ms,
+            "hold_periods": hold_periods,
             "programme": prog, "retried": retried,
             "bare": dict(b, memory_locked=bare["memory_locked"], sched_fifo=bare["sched_fifo"],
                          prio=bare["prio"], load=machine_load(t0, t1)),
             "cosim": {"wall_s": wall, "steps": steps, "load": machine_load(t1, t2),
                       "exit_status": facts["report"]["exit_status"]},
             "daemons": daemons}
+
+
+def hold_words(s: dict) -> str:
+    """A daemon's hold limit as its status gives it."""
+    if s.get("hold_periods") is not None:
+        return f"{s['hold_periods']} periods"
+    return "-" if s.get("hold_ms") is None else f"{s['hold_ms']:g} ms"
+
+
+def print_stalls(rt: dict) -> None:
+    """The stall histogram: the bare loop's and each daemon's wake-up latencies, and the
+    gaps between two fresh messages from the peer each daemon saw (what the hold limit
+    must ride out), in the daemons' buckets (daemons/common/gd_common.c)."""
+    b, d = rt["bare"], rt["daemons"]
+    p, q = d["grind-processd"], d["grind-dynamicsd"]
+    hs = [b.get("latency_hist"), p.get("latency_hist"), q.get("latency_hist"),
+          p.get("peer_gap_hist"), q.get("peer_gap_hist")]
+    ref = next((h for h in hs if h), None)
+    if ref is None:
+        return
+    edges = ref["edges_ms"]
+    labels = [f"<= {e:g} ms" for e in edges] + [f"> {edges[-1]:g} ms"]
+    rows = []
+    for i, lab in enumerate(labels):
+        rows.append([lab, *[("-" if not h else str(h["counts"][i])) for h in hs]])
+    rows.append(["max [ms]", *[("-" if not h or "max_ms" not in h else f"{h['max_ms']:.3f}")
+                               for h in hs]])
+    print("\n  stall histogram: wake-up latency (bare loop, each daemon) and the gaps between "
+          "fresh peer messages (each daemon)")
+    print(table(rows, ["", "bare wake-up", "processd wake-up", "dynamicsd wake-up",
+                       "processd gaps", "dynamicsd gaps"], first=16, width=19))
 
 
 def print_realtime(rt: dict) -> None:
@@ -337,6 +374,7 @@ def print_realtime(rt: dict) -> None:
     ]
     rows[8][2:] = [f"{c['rx_duplicate']} / {c['rx_bad_step']}" for c in (p, q)]
     print(table(rows, ["", "bare loop", "grind-processd", "grind-dynamicsd"]))
+    print_stalls(rt)
     c = rt["cosim"]
     print(f"  bare loop: {rt['seconds']:g} s, memory {'locked' if b['memory_locked'] else 'NOT locked'}, "
           f"{'SCHED_FIFO prio ' + str(b['prio']) if b['sched_fifo'] else 'SCHED_OTHER'}; "
@@ -345,7 +383,7 @@ def print_realtime(rt: dict) -> None:
           f"({rt['programme']['steps_per_period']} a period), {c['steps']} recorded by "
           f"grind-dynamicsd, {f_(p['steps_cut'], 'd')} cut by grind-processd, in "
           f"{c['wall_s']:.1f} s wall, "
-          f"period {rt['period_us']} us, hold {rt['hold_periods']} periods; CPU busy "
+          f"period {rt['period_us']} us, hold {hold_words(q)}; CPU busy "
           f"{c['load']['busy_pct']:.1f} %, steal {c['load']['steal_pct']:.2f} %"
           + (f"; {rt['retried']} failed run(s) repeated" if rt["retried"] else ""))
     for name, s in d.items():
@@ -364,9 +402,11 @@ def main(argv: list[str] | None = None) -> int:
                          "co-simulation (default 60)")
     ap.add_argument("--period-us", type=int, default=1000, metavar="N",
                     help="real-time period in microseconds (default 1000 = 1 kHz)")
-    ap.add_argument("--hold-periods", type=int, default=100, metavar="H",
-                    help="real time: the daemons' hold limit (default 100, as the "
-                         "completion test: a hypervisor stall must not end the run)")
+    ap.add_argument("--hold-ms", type=float, default=None, metavar="MS",
+                    help="real time: the daemons' hold limit in ms (default: theirs, "
+                         "GD_HOLD_MS_DEFAULT, docs/cosim.md)")
+    ap.add_argument("--hold-periods", type=int, default=None, metavar="H",
+                    help="real time: the hold limit in periods instead")
     ap.add_argument("--repeat", type=int, default=3, metavar="N",
                     help="lockstep: run sim and cosim N times each, alternating; best of N "
                          "(default 3)")
@@ -384,8 +424,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--seconds: expected 0 < N <= 86400")
     if not 10 <= a.period_us <= 1_000_000:
         ap.error("--period-us: expected 10..1000000")
-    if a.repeat < 1 or a.retries < 0 or a.hold_periods < 0:
-        ap.error("--repeat >= 1, --retries >= 0, --hold-periods >= 0")
+    if a.repeat < 1 or a.retries < 0 or (a.hold_periods is not None and a.hold_periods < 0) \
+            or (a.hold_ms is not None and a.hold_ms < 0):
+        ap.error("--repeat >= 1, --retries >= 0, --hold-periods >= 0, --hold-ms >= 0")
 
     from grindtools import cosim
     build = (a.build or cosim.build_dir()).resolve()
@@ -423,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
         if not a.skip_rt:
             print(f"\n== real time: {1e6 / a.period_us:g} Hz, bare loop beside the daemons ==",
                   flush=True)
-            out["realtime"] = realtime(build, a.seconds, a.period_us, a.hold_periods,
+            out["realtime"] = realtime(build, a.seconds, a.period_us, a.hold_ms, a.hold_periods,
                                        a.retries)
             print()
             print_realtime(out["realtime"])

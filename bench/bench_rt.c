@@ -99,6 +99,30 @@ static double pct(int32_t* v, int64_t n, double q) {
   return 1e-3 * v[i];
 }
 
+/* The stall histogram: wake-up latencies counted in the daemons' buckets (upper edges in
+ * ms, gd_hist_edges_ms of daemons/common/gd_common.c; the last bucket is open).  v sorted. */
+static const double EDGES_MS[] = {0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 1000};
+#define NEDGES ((int)(sizeof EDGES_MS / sizeof EDGES_MS[0]))
+
+static void hist(const int32_t* v, int64_t n, int64_t* count) {
+  int64_t i = 0;
+  for (int b = 0; b <= NEDGES; b++) {
+    int64_t c = 0;
+    while (i < n && (b == NEDGES || 1e-6 * v[i] <= EDGES_MS[b])) i++, c++;
+    count[b] = c;
+  }
+}
+
+static void print_hist(const char* name, const int32_t* v, int64_t n) {
+  int64_t count[NEDGES + 1];
+  hist(v, n, count);
+  printf("\n%s: wake-up latency histogram (stalls)\n", name);
+  for (int b = 0; b <= NEDGES; b++) {
+    if (b < NEDGES) printf("  %8s <= %7.1f ms %12lld\n", b ? "" : "", EDGES_MS[b], (long long)count[b]);
+    else printf("  %8s  > %7.1f ms %12lld\n", "", EDGES_MS[NEDGES - 1], (long long)count[b]);
+  }
+}
+
 /* One loop's figures as a JSON object (latencies and work in microseconds; the arrays
  * are sorted).  with_work: add the work per period (the process loop). */
 static void json_loop(FILE* f, const char* name, stats* st, int with_work, const work* w,
@@ -107,6 +131,13 @@ static void json_loop(FILE* f, const char* name, stats* st, int with_work, const
           "\"latency_max_us\": %.3f, \"deadline_misses\": %lld, \"deadlines_skipped\": %lld",
           name, (long long)st->n, pct(st->lat, st->n, .5), pct(st->lat, st->n, .99),
           st->n ? 1e-3 * st->lat[st->n - 1] : 0.0, (long long)st->misses, (long long)st->skipped);
+  int64_t count[NEDGES + 1];
+  hist(st->lat, st->n, count);
+  fprintf(f, ", \"latency_hist\": {\"edges_ms\": [");
+  for (int b = 0; b < NEDGES; b++) fprintf(f, "%s%g", b ? ", " : "", EDGES_MS[b]);
+  fprintf(f, "], \"counts\": [");
+  for (int b = 0; b <= NEDGES; b++) fprintf(f, "%s%lld", b ? ", " : "", (long long)count[b]);
+  fprintf(f, "], \"max_ms\": %.3f}", st->n ? 1e-6 * st->lat[st->n - 1] : 0.0);
   if (with_work)
     fprintf(f, ", \"work_p50_us\": %.3f, \"work_p99_us\": %.3f, \"work_max_us\": %.3f, "
             "\"process_steps\": %lld, \"process_step_errors\": %lld",
@@ -202,6 +233,7 @@ int main(int argc, char** argv) {
     printf("%-28s %14.1f\n", "wake-up latency max [us]", 1e-3 * bare.lat[bare.n - 1]);
     printf("%-28s %14lld\n", "deadline misses", (long long)bare.misses);
     printf("%-28s %14lld\n", "deadlines skipped", (long long)bare.skipped);
+    print_hist("bare loop", bare.lat, bare.n);
     grind_state_free(s);
     return 0;
   }
@@ -218,6 +250,8 @@ int main(int argc, char** argv) {
   printf("%-28s %14s %14lld\n", "process steps", "-", (long long)w.steps);
   printf("%-28s %14s %14.3f\n", "p99 latency / bare p99", "-",
          pct(bare.lat, bare.n, .99) > 0 ? pct(proc.lat, proc.n, .99) / pct(bare.lat, bare.n, .99) : 0);
+  print_hist("bare loop", bare.lat, bare.n);
+  print_hist("process loop", proc.lat, proc.n);
   if (w.errors) printf("process step errors: %lld\n", (long long)w.errors);
   grind_state_free(s);
   return w.errors ? 1 : 0;

@@ -255,8 +255,68 @@ int64_t gd_rt_wait(gd_rt* r) {
     r->deadline_ns += (lat / r->period_ns) * r->period_ns;
   }
   if (lat > r->max_lat_ns) r->max_lat_ns = lat;
+  gd_hist_add(&r->lat_hist, 1e-9 * (double)lat);
   if (r->n < r->cap) r->lat_ns[r->n++] = lat > INT32_MAX ? INT32_MAX : (int32_t)lat;
   return lat;
+}
+
+const double gd_hist_edges_ms[GD_HIST_N - 1] = {0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 1000};
+
+void gd_hist_add(gd_hist* h, double seconds) {
+  double ms = 1e3 * seconds;
+  int i = 0;
+  while (i < GD_HIST_N - 1 && !(ms <= gd_hist_edges_ms[i])) i++;
+  h->count[i]++;
+  h->n++;
+  if (seconds > h->max_s) h->max_s = seconds;
+}
+
+void gd_hist_json(const gd_hist* h, const char* key, char* buf, size_t bufsz) {
+  size_t k = 0;
+  k += (size_t)snprintf(buf + k, bufsz - k, "\"%s\": {\"edges_ms\": [", key);
+  for (int i = 0; i < GD_HIST_N - 1 && k < bufsz; i++)
+    k += (size_t)snprintf(buf + k, bufsz - k, "%s%g", i ? ", " : "", gd_hist_edges_ms[i]);
+  if (k < bufsz) k += (size_t)snprintf(buf + k, bufsz - k, "], \"counts\": [");
+  for (int i = 0; i < GD_HIST_N && k < bufsz; i++)
+    k += (size_t)snprintf(buf + k, bufsz - k, "%s%lld", i ? ", " : "", (long long)h->count[i]);
+  if (k < bufsz) snprintf(buf + k, bufsz - k, "], \"max_ms\": %.3f}", 1e3 * h->max_s);
+}
+
+void gd_hold_init(gd_hold* h, double hold_ms, int hold_periods, double period_s) {
+  memset(h, 0, sizeof *h);
+  h->by_periods = hold_ms < 0;
+  h->hold_periods = hold_periods;
+  h->hold_s = h->by_periods ? hold_periods * period_s : 1e-3 * hold_ms;
+  h->last_rx_s = -1;
+}
+
+void gd_hold_fresh(gd_hold* h, double now_s) {
+  if (h->last_rx_s >= 0) gd_hist_add(&h->gaps, now_s - h->last_rx_s);
+  h->last_rx_s = now_s;
+  h->silence_s = 0;
+}
+
+int gd_hold_expired(gd_hold* h, double now_s, int held) {
+  if (h->last_rx_s < 0) return 0;
+  h->silence_s = now_s - h->last_rx_s;
+  return h->by_periods ? held > h->hold_periods : h->silence_s > h->hold_s;
+}
+
+void gd_hold_describe(const gd_hold* h, char* buf, size_t bufsz) {
+  if (h->by_periods)
+    snprintf(buf, bufsz, "%d periods (%g ms)", h->hold_periods, 1e3 * h->hold_s);
+  else
+    snprintf(buf, bufsz, "%g ms", 1e3 * h->hold_s);
+}
+
+void gd_hold_json(const gd_hold* h, char* buf, size_t bufsz) {
+  char hist[400], per[24];
+  gd_hist_json(&h->gaps, "rt_peer_gap_hist", hist, sizeof hist);
+  if (h->by_periods) snprintf(per, sizeof per, "%d", h->hold_periods);
+  else snprintf(per, sizeof per, "null");
+  snprintf(buf, bufsz, "  \"rt_hold_ms\": %.3f,\n  \"rt_hold_periods\": %s,\n"
+           "  \"rt_peer_silence_ms\": %.3f,\n  %s", 1e3 * h->hold_s, per, 1e3 * h->silence_s,
+           hist);
 }
 
 static int cmp_i32(const void* a, const void* b) {
@@ -270,12 +330,15 @@ void gd_rt_json(gd_rt* r, char* buf, size_t bufsz) {
   qsort(r->lat_ns, (size_t)r->n, sizeof *r->lat_ns, cmp_i32);
   double p50 = r->n ? 1e-3 * r->lat_ns[r->n / 2] : 0;
   double p99 = r->n ? 1e-3 * r->lat_ns[(r->n * 99) / 100 < r->n ? (r->n * 99) / 100 : r->n - 1] : 0;
+  char hist[400];
+  gd_hist_json(&r->lat_hist, "rt_latency_hist", hist, sizeof hist);
   snprintf(buf, bufsz,
            "  \"rt_period_us\": %.3f,\n  \"rt_periods\": %lld,\n  \"rt_deadline_misses\": %lld,\n"
            "  \"rt_misses_recounted_from_samples\": %lld,\n  \"rt_samples\": %lld,\n"
            "  \"rt_periods_skipped\": %lld,\n"
            "  \"rt_latency_p50_us\": %.3f,\n  \"rt_latency_p99_us\": %.3f,\n"
-           "  \"rt_latency_max_us\": %.3f",
+           "  \"rt_latency_max_us\": %.3f,\n  %s",
            1e-3 * (double)r->period_ns, (long long)r->periods, (long long)r->misses,
-           (long long)recount, (long long)r->n, (long long)r->skipped, p50, p99, 1e-3 * (double)r->max_lat_ns);
+           (long long)recount, (long long)r->n, (long long)r->skipped, p50, p99,
+           1e-3 * (double)r->max_lat_ns, hist);
 }

@@ -109,6 +109,46 @@ int gd_rt_setup(const char* name, int prio);
  * at the next deadline still ahead (the ones passed over are counted as skipped), so a
  * stall is not followed by a burst of empty periods.  Latencies are kept (up
  * to cap samples, preallocated) for the percentiles of the final report. */
+/* A histogram of durations (wake-up latencies, gaps between a peer's messages): counts in
+ * fixed buckets whose upper edges are gd_hist_edges_ms (the last bucket is open), and the
+ * largest value.  What a hold limit in time is chosen from (docs/cosim.md). */
+#define GD_HIST_N 12
+extern const double gd_hist_edges_ms[GD_HIST_N - 1];
+typedef struct gd_hist {
+  int64_t count[GD_HIST_N];
+  int64_t n;
+  double max_s;
+} gd_hist;
+void gd_hist_add(gd_hist* h, double seconds);
+/* The JSON member "key": {"edges_ms": [...], "counts": [...], "max_ms": m} (no comma). */
+void gd_hist_json(const gd_hist* h, const char* key, char* buf, size_t bufsz);
+
+/* The real-time hold policy (docs/cosim.md, "Real time"): without a fresh message from
+ * the peer a daemon goes on with the last one for at most hold_s seconds (--hold-ms, the
+ * default GD_HOLD_MS_DEFAULT), or, when --hold-periods H is given instead, for at most H
+ * periods; then a safe stop.  The gaps between fresh messages are counted in a histogram
+ * (the statistics the default is chosen from). */
+#define GD_HOLD_MS_DEFAULT 45.0
+typedef struct gd_hold {
+  double hold_s;        /* the limit in time (H periods when by_periods) */
+  int by_periods;       /* --hold-periods given: the limit counts periods */
+  int hold_periods;
+  double last_rx_s;     /* gd_mono_s() of the last fresh message; < 0: none yet */
+  double silence_s;     /* time since it, at the last check */
+  gd_hist gaps;         /* between consecutive fresh messages */
+} gd_hold;
+/* hold_ms < 0: by periods (hold_periods), else in time. */
+void gd_hold_init(gd_hold* h, double hold_ms, int hold_periods, double period_s);
+void gd_hold_fresh(gd_hold* h, double now_s);
+/* 1 when a peer that has spoken has been silent past the limit (held: the periods without
+ * a fresh message so far). */
+int gd_hold_expired(gd_hold* h, double now_s, int held);
+/* The limit in words, e.g. "25 ms" or "5 periods (5 ms)", for messages. */
+void gd_hold_describe(const gd_hold* h, char* buf, size_t bufsz);
+/* JSON members (no braces): rt_hold_ms, rt_hold_periods (null when in time),
+ * rt_peer_silence_ms (at the end or the stop), rt_peer_gap_hist. */
+void gd_hold_json(const gd_hold* h, char* buf, size_t bufsz);
+
 typedef struct gd_rt {
   int64_t period_ns;
   int64_t deadline_ns;   /* the deadline slept to last */
@@ -118,6 +158,7 @@ typedef struct gd_rt {
   int64_t max_lat_ns;
   int32_t* lat_ns;       /* latency samples (clamped to INT32_MAX ns) */
   int64_t cap, n;
+  gd_hist lat_hist;      /* every wake-up's latency, also past cap */
 } gd_rt;
 
 /* 0 or GRIND_ENOMEM (the latency samples are taken here, touched so that they are resident
@@ -133,7 +174,7 @@ void gd_rt_start(gd_rt* r, int64_t phase_ns);
 /* Sleeps to the next deadline; returns the wake-up latency in ns. */
 int64_t gd_rt_wait(gd_rt* r);
 /* JSON members (no braces): periods, misses, the misses recounted from the samples,
- * latency p50/p99/max in us.  Sorts the samples. */
+ * latency p50/p99/max in us, the latency histogram (rt_latency_hist).  Sorts the samples. */
 void gd_rt_json(gd_rt* r, char* buf, size_t bufsz);
 
 #endif /* GD_COMMON_H */

@@ -37,6 +37,7 @@ typedef struct options {
   double cnc_home_m[3];         /* the axes' positions at power-up */
   double cnc_wait_s, cnc_timeout_ms;
   const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
+  double hold_ms;               /* --hold-ms (real time; unused when --hold-periods given) */
 } options;
 
 struct dynd;
@@ -117,6 +118,7 @@ typedef struct dynd {
   int64_t resume_req;           /* the step a RESUME asked for, -1 none */
   int64_t resume_session, last_resume_session;
   int64_t rollbacks, steps_redone, safe_stops, detect_periods, nsub;
+  gd_hold hold;                 /* real time: the hold policy and the peer's gaps */
 
   int state_code;
   gd_counters k;

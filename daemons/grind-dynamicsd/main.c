@@ -40,8 +40,9 @@ static void usage(FILE* f) {
           "  -w, --wait-peer-s S      wait up to S seconds for grind-processd (default 10)\n"
           "  -m, --mode MODE          lockstep (default) or realtime\n"
           "  -p, --period-us N        real-time period (default 1000)\n"
-          "  -H, --hold-periods H     real time: hold the last force for at most H periods,\n"
-          "                           then a safe stop (default 5)\n"
+          "      --hold-ms MS         real time: hold the last force for at most MS ms without\n"
+          "                           a fresh one, then a safe stop (default %g; docs/cosim.md)\n"
+          "  -H, --hold-periods H     real time: the hold limit in periods instead of --hold-ms\n"
           "  -A, --await-resume-s S   real time: after a safe stop for a lost process daemon,\n"
           "                           keep the wheel retracted and wait up to S s for a\n"
           "                           restarted one (--resume); 0 (default): exit 3\n"
@@ -57,13 +58,13 @@ static void usage(FILE* f) {
           "                           (quick stop, retract, safe stop) (default 500)\n"
           "      --cnc-log FILE       the drives' demand at the end of every period (CSV):\n"
           "                           the motion, for an offline run of it (./grind sim --motion)\n"
-          "  -h, --help\n");
+          "  -h, --help\n", GD_HOLD_MS_DEFAULT);
 }
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 50, 5, 10, 1000, 0, 5,
-                 NULL, NULL, NULL, {0, 0, 0}, 60, 500, "lcm"};
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 50, 5, 10, 1000, 0, -1,
+                 NULL, NULL, NULL, {0, 0, 0}, 60, 500, "lcm", GD_HOLD_MS_DEFAULT};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
       {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
@@ -74,6 +75,7 @@ static int parse_options(int argc, char** argv, options* o) {
       {"await-resume-s", required_argument, 0, 'A'}, {"cnc", required_argument, 0, 'C'},
       {"cnc-home-mm", required_argument, 0, 1001}, {"cnc-wait-s", required_argument, 0, 1002},
       {"cnc-timeout-ms", required_argument, 0, 1003}, {"cnc-log", required_argument, 0, 1004},
+      {"hold-ms", required_argument, 0, 1005},
       {"transport", required_argument, 0, 'X'},  {"log", required_argument, 0, 'L'},
       {0, 0, 0, 0}};
   int c;
@@ -96,6 +98,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 1002: o->cnc_wait_s = atof(optarg); break;
       case 1003: o->cnc_timeout_ms = atof(optarg); break;
       case 1004: o->cnc_log = optarg; break;
+      case 1005: o->hold_ms = atof(optarg); break;
       case 'X': o->transport = optarg; break;
       case 'L': o->log = optarg; break;
       case 'h': usage(stdout); return 1;
@@ -105,7 +108,8 @@ static int parse_options(int argc, char** argv, options* o) {
   if (!o->conf_path || !(o->status_hz > 0 && o->status_hz <= 1000) || !(o->retransmit_ms > 0) ||
       !(o->peer_timeout_s > 0) || !(o->wait_peer_s >= 0) ||
       (strcmp(o->mode, "realtime") != 0 && strcmp(o->mode, "lockstep") != 0) ||
-      !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < 0 || !(o->await_s >= 0)) {
+      !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < -1 ||
+      !(o->hold_ms >= 0 && o->hold_ms <= 1e6) || !(o->await_s >= 0)) {
     usage(stderr);
     return 2;
   }
@@ -199,6 +203,8 @@ static int run_realtime(dynd* d, gd_rt* rt, char* err, size_t errsz) {
     snprintf(err, errsz, "out of memory for the latency samples");
     return GRIND_ENOMEM;
   }
+  gd_hold_init(&d->hold, d->opt.hold_max >= 0 ? -1 : d->opt.hold_ms, d->opt.hold_max,
+               1e-6 * d->opt.period_us);
   gd_rt_setup(NAME, 70);
   gd_rt_start(rt, 0);
   int rc = dyn_realtime(d, rt);
@@ -239,8 +245,9 @@ static int finish(dynd* d, int rc, gd_rt* rt) {
     fprintf(stderr, NAME ": warning: the log %s is incomplete: %lld of %lld events not "
             "written (%s)\n", d->opt.log, (long long)d->k.log_failed,
             (long long)d->k.log_events, d->k.log_error);
-  char rt_json[700] = "";
+  char rt_json[1400] = "", hold_json[700] = "";
   if (d->rt) gd_rt_json(rt, rt_json, sizeof rt_json); /* sorts: after the STOP went out */
+  if (d->rt) gd_hold_json(&d->hold, hold_json, sizeof hold_json);
   if (d->opt.status_out) {
     grind_dyn_stats ds = {0};
     if (d->dyn) grind_dyn_get_stats(d->dyn, &ds);
@@ -259,9 +266,9 @@ static int finish(dynd* d, int rc, gd_rt* rt) {
     }
     if (d->rt && ne > 0 && ne < (int)sizeof extra)
       snprintf(extra + ne, sizeof extra - (size_t)ne,
-               ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
+               ",\n%s,\n  \"rt_steps_per_period\": %lld,\n%s,\n"
                "  \"rt_detect_periods\": %lld,\n  \"safe_stop\": %s",
-               rt_json, (long long)d->nsub, d->opt.hold_max, (long long)d->detect_periods,
+               rt_json, (long long)d->nsub, hold_json, (long long)d->detect_periods,
                d->state_code == GRINDMSG_DAEMON_STATUS_T_STATE_SAFE_STOP ? "true" : "false");
     if (gd_write_status_json(d->opt.status_out, NAME, d->state_code, d->step - 1, &d->k,
                              d->message, extra) < 0 && rc == 0)

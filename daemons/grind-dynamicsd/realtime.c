@@ -4,8 +4,8 @@
  * A fixed period: each drains the transport (the handler only copies the latest force),
  * applies the hold policy, advances the source and the structure nsub loop steps with
  * the latest force (a period does not cross a segment's end) and sends the axis state of
- * the period's first step.  Without a fresh force for more than --hold-periods periods:
- * safe stop (feed hold, wheel retract), exit 3 -- or, with --await-resume-s, the wheel
+ * the period's first step.  Without a fresh force for longer than the hold limit
+ * (--hold-ms, or --hold-periods; gd_hold in gd_common.h): safe stop (feed hold, wheel retract), exit 3 -- or, with --await-resume-s, the wheel
  * stays retracted until a restarted process daemon's RESUME rolls the loop back.
  */
 #include <string.h>
@@ -54,23 +54,27 @@ int dyn_realtime(dynd* d, gd_rt* rt) {
     d->rt_periods = rt->periods + rt->skipped; /* deadlines passed since the start */
     if (gd_transport_drain(&d->t) < 0) return 1;
     int lost_peer = 0;
+    double now = gd_mono_s();
     if (d->slot_new) {
       d->slot_new = 0;
       latest = d->slot;
       held = 0;
       since_rx = 0;
+      gd_hold_fresh(&d->hold, now);
     } else if (d->have_rx) {
       d->k.late++;
       held++;
       since_rx++;
-      if (held > d->opt.hold_max) {
+      if (gd_hold_expired(&d->hold, now, held)) {
+        char lim[64];
+        gd_hold_describe(&d->hold, lim, sizeof lim);
         d->detect_periods = since_rx;
         snprintf(d->message, sizeof d->message,
-                 "no process force for %d periods (hold limit %d): peer lost, safe stop "
-                 "(feed hold, wheel retract)", held, d->opt.hold_max);
+                 "no process force for %.1f ms, %d periods (hold limit %s): peer lost, safe "
+                 "stop (feed hold, wheel retract)", 1e3 * d->hold.silence_s, held, lim);
         lost_peer = 1;
       }
-    } else if (gd_mono_s() - start > d->opt.peer_timeout_s) {
+    } else if (now - start > d->opt.peer_timeout_s) {
       snprintf(d->message, sizeof d->message,
                "no process force within %g s of the start: safe stop", d->opt.peer_timeout_s);
       lost_peer = 1;
@@ -95,6 +99,7 @@ int dyn_realtime(dynd* d, gd_rt* rt) {
       held = 0;
       since_rx = 0;
       start = gd_mono_s();
+      d->hold.last_rx_s = -1; /* the new peer's silence counts from its first force */
       gd_rt_start(rt, 0); /* the wait is not a string of deadline misses */
       continue;
     }

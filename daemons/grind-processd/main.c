@@ -35,20 +35,22 @@ static void usage(FILE* f) {
           "  -r, --status-hz HZ      status/heartbeat rate on GRIND_STATUS (default 10)\n"
           "  -m, --mode MODE         lockstep (default) or realtime\n"
           "  -p, --period-us N       real-time period (default 1000)\n"
-          "  -H, --hold-periods H    real time: hold the last axis state for at most H\n"
-          "                          periods, then a safe stop (default 5)\n"
+          "      --hold-ms MS        real time: hold the last axis state for at most MS ms\n"
+          "                          without a fresh one, then a safe stop (default %g;\n"
+          "                          docs/cosim.md)\n"
+          "  -H, --hold-periods H    real time: the hold limit in periods instead of --hold-ms\n"
           "  -k, --checkpoint-dir DIR  surface checkpoint at each segment start (and every\n"
           "                          checkpoint.every_steps steps), DIR/stroke-NNNN.ckpt\n"
           "  -K, --keep-checkpoints N  keep the newest N (default 2; 0 keeps all)\n"
           "  -R, --resume            load the newest checkpoint in --checkpoint-dir and go on\n"
           "                          from its step (the dynamics daemon rolls back to it)\n"
-          "  -h, --help\n");
+          "  -h, --help\n", GD_HOLD_MS_DEFAULT);
 }
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
-  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, NULL, 10, 1000, 5, 2, 0,
-                 "lcm"};
+  *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, NULL, 10, 1000, -1, 2, 0,
+                 "lcm", GD_HOLD_MS_DEFAULT};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},      {"lcm-url", required_argument, 0, 'u'},
       {"surface-out", required_argument, 0, 's'}, {"status-out", required_argument, 0, 'S'},
@@ -57,6 +59,7 @@ static int parse_options(int argc, char** argv, options* o) {
       {"hold-periods", required_argument, 0, 'H'}, {"checkpoint-dir", required_argument, 0, 'k'},
       {"keep-checkpoints", required_argument, 0, 'K'}, {"resume", no_argument, 0, 'R'},
       {"transport", required_argument, 0, 'X'}, {"log", required_argument, 0, 'L'},
+      {"hold-ms", required_argument, 0, 1005},
       {0, 0, 0, 0}};
   int c;
   while ((c = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:RX:L:h", opts, NULL)) != -1) {
@@ -74,13 +77,15 @@ static int parse_options(int argc, char** argv, options* o) {
       case 'R': o->resume = 1; break;
       case 'X': o->transport = optarg; break;
       case 'L': o->log = optarg; break;
+      case 1005: o->hold_ms = atof(optarg); break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
   }
   if (!o->conf_path || !(o->status_hz > 0 && o->status_hz <= 1000) ||
       (strcmp(o->mode, "realtime") != 0 && strcmp(o->mode, "lockstep") != 0) ||
-      !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < 0 || o->keep < 0 ||
+      !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < -1 ||
+      !(o->hold_ms >= 0 && o->hold_ms <= 1e6) || o->keep < 0 ||
       (o->resume && !o->ckpt_dir)) {
     if (o->resume && !o->ckpt_dir) fprintf(stderr, NAME ": error: --resume needs --checkpoint-dir\n");
     usage(stderr);
@@ -150,6 +155,8 @@ static int run_lockstep(procd* d) {
 static int run_realtime(procd* d, gd_rt* rt, char* rt_json, size_t n) {
   int64_t cap = 600000;
   if (gd_rt_init(rt, (int64_t)(d->opt.period_us * 1e3), cap) < 0) return GRIND_ENOMEM;
+  gd_hold_init(&d->r.hold, d->opt.hold_max >= 0 ? -1 : d->opt.hold_ms, d->opt.hold_max,
+               1e-6 * d->opt.period_us);
   gd_rt_setup(NAME, 60);
   gd_rt_start(rt, rt->period_ns / 2);
   int interrupted = proc_realtime(d, rt);
@@ -189,7 +196,8 @@ static int finish(procd* d, int interrupted, const char* rt_json) {
   if (!d->opt.status_out) return rc;
   const ckpts* c = &d->ck;
   const rt_state* r = &d->r;
-  char extra[4000];
+  char extra[6000], hold_json[700] = "";
+  if (d->rt) gd_hold_json(&d->r.hold, hold_json, sizeof hold_json);
   int ne = snprintf(extra, sizeof extra,
            "  \"interrupted\": %s,\n  \"removed_m3\": %.17g,\n"
            "  \"removed_volume_m3\": %.17g,\n  \"nx\": %d,\n  \"ny\": %d,\n"
@@ -211,11 +219,11 @@ static int finish(procd* d, int interrupted, const char* rt_json) {
                    (long long)d->resume_step, (long long)d->sp.sent);
   if (d->rt && ne > 0 && ne < (int)sizeof extra)
     snprintf(extra + ne, sizeof extra - (size_t)ne,
-             ",\n%s,\n  \"rt_steps_per_period\": %lld,\n  \"rt_hold_periods\": %d,\n"
+             ",\n%s,\n  \"rt_steps_per_period\": %lld,\n%s,\n"
              "  \"rt_steps_cut\": %lld,\n  \"rt_steps_caught_up\": %lld,\n"
              "  \"rt_forces_sent\": %lld,\n"
              "  \"rt_detect_periods\": %lld,\n  \"safe_stop_reason\": \"%s\"",
-             rt_json, (long long)r->nsub, d->opt.hold_max, (long long)r->steps_cut,
+             rt_json, (long long)r->nsub, hold_json, (long long)r->steps_cut,
              (long long)r->steps_caught_up, (long long)r->forces_sent,
              (long long)r->detect_periods, r->stop_reason);
   if (gd_write_status_json(d->opt.status_out, NAME, d->state_code, d->next_step - 1, &d->k,
@@ -242,7 +250,7 @@ int main(int argc, char** argv) {
   d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_READY;
   gd_notify("READY=1");
   static gd_rt rt;
-  char rt_json[700] = "";
+  char rt_json[1400] = "";
   int interrupted = d.rt ? run_realtime(&d, &rt, rt_json, sizeof rt_json) : run_lockstep(&d);
   if (interrupted < 0) {
     fprintf(stderr, NAME ": error: out of memory\n");

@@ -30,6 +30,7 @@ typedef struct options {
   double status_hz, period_us;
   int hold_max, keep, resume;
   const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
+  double hold_ms;               /* --hold-ms (real time; unused when --hold-periods given) */
 } options;
 
 /* Surface checkpoints (--checkpoint-dir): DIR/stroke-NNNN.ckpt, NNNN the segment's index
@@ -67,8 +68,9 @@ typedef struct rt_state {
   int have_cur;
   int64_t next_cut;             /* the step the z-buffer is cut to */
   int64_t periods, steps_cut, forces_sent, steps_caught_up, detect_periods;
+  gd_hold hold;                 /* the hold policy and the peer's gaps */
   int held;                     /* consecutive periods without a fresh axis state */
-  char stop_reason[120];
+  char stop_reason[200];
 } rt_state;
 
 typedef struct procd {

@@ -5,7 +5,8 @@
  * daemon's: drain the transport (the handler only validates, counts and copies the latest
  * axis state), cut the z-buffer over the period's steps along the latest axis state's
  * path, publish the force.  Without a fresh axis state the last one is held (its path goes
- * on) for at most --hold-periods periods, then the daemon stops cutting (safe stop,
+ * on) for at most the hold limit (--hold-ms, or --hold-periods; gd_hold in gd_common.h),
+ * then the daemon stops cutting (safe stop,
  * exit 3).  After a stall the steps of periods whose axis states were superseded are cut
  * with the newest; when the next segment's first state supersedes the last ones of a
  * segment, that segment is finished first with the state in use, so that none of its
@@ -77,19 +78,22 @@ int proc_realtime(procd* d, gd_rt* rt) {
     if (gd_transport_drain(&d->t) < 0) return 1;
     int64_t from = 0, to = 0;
     int prc = 0;
+    double now = gd_mono_s();
     if (r->slot_new) {
       since_rx = 0;
+      gd_hold_fresh(&r->hold, now);
       prc = take_fresh(d, &from, &to);
       if (prc > 0) break;
     } else if (r->have_rx) { /* nothing fresh: hold the last axis state */
       d->k.late++;
       r->held++;
       since_rx++;
-      if (r->held > d->opt.hold_max) {
+      if (gd_hold_expired(&r->hold, now, r->held)) {
         r->detect_periods = since_rx;
-        char why[120];
-        snprintf(why, sizeof why, "no axis state for %d periods (hold limit %d): peer lost",
-                 r->held, d->opt.hold_max);
+        char why[160], lim[64];
+        gd_hold_describe(&r->hold, lim, sizeof lim);
+        snprintf(why, sizeof why, "no axis state for %.1f ms, %d periods (hold limit %s): "
+                 "peer lost", 1e3 * r->hold.silence_s, r->held, lim);
         safe_stop(d, why);
         break;
       }
@@ -112,7 +116,7 @@ int proc_realtime(procd* d, gd_rt* rt) {
     }
     if (d->ck.child > 0) ckpt_reap(d, 0);
     if (d->sp.offset >= 0) surf_pump(d, SURFACE_TILES_PER_PERIOD);
-    double now = gd_mono_s();
+    now = gd_mono_s();
     if (d->resuming && now >= next_resume) {
       proc_announce_resume(d);
       next_resume = now + 0.02;

@@ -28,6 +28,7 @@ pytestmark = cosim_marks(120)
 # steps of dt = 0.12 ms, 8 per 1 ms period, so about 2,000 periods = 2 s at 1 kHz.
 OVERRIDES = {"workpiece.length_mm": 75.0, "workpiece.width_mm": 57.0, "programme.passes": 2}
 PERIOD_US = 1000
+HOLD_MS = 45.0     # the daemons' default hold limit (docs/cosim.md, "Real time")
 
 SCRIPT = textwrap.dedent("""
     import json, sys
@@ -61,7 +62,7 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 5,
+def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int | None = None,
          restart_in_stroke: int = -1, fuzz: int = 0, compare: bool = False,
          overrides: dict | None = None, stall: tuple[float, float] | None = None,
          hostile: int = 0) -> dict:
@@ -74,12 +75,11 @@ def _run(tmp_path: Path, kill: str = "", kill_after_s: float = 0.0, hold: int = 
 
 
 def test_realtime_run_completes_loses_nothing_and_counts_misses(tmp_path):
-    # This machine is a VM: the hypervisor steals the CPU now and then for up to ~20 ms,
-    # even from a SCHED_FIFO thread.  Such a stall is counted (deadline misses, late
-    # periods), and with the default hold limit of 5 periods it would end the run in the
-    # safe state as the policy says; this run is about completing and counting, so it
-    # allows a hold of 100 periods (the kill tests below use the default 5).
-    out = _run(tmp_path, hold=100)
+    # This machine is a VM: the hypervisor steals the CPU now and then for some ms, even
+    # from a SCHED_FIFO thread.  Such a stall is counted (deadline misses, late periods);
+    # the default hold limit (45 ms in time, chosen from this VM's measured stalls:
+    # docs/cosim.md) rides it out.
+    out = _run(tmp_path)
     assert out["report"]["exit_status"] == {"grind-processd": 0,
                                             "grind-dynamicsd": 0}
     assert out["steps"] == out["total"] > 15000
@@ -91,7 +91,15 @@ def test_realtime_run_completes_loses_nothing_and_counts_misses(tmp_path):
         assert st["rt_steps_per_period"] == 8
         # about 2 s at 1 kHz (the programme's 2,000 periods plus start and end)
         assert 1900 <= st["rt_periods"] <= 2600, st
-        assert st["rt_hold_periods"] == 100
+        assert st["rt_hold_periods"] is None and st["rt_hold_ms"] == HOLD_MS
+        # the stall statistics: every wake-up's latency in one bucket of the histogram,
+        # every gap between two fresh peer messages in one of the other, none past the
+        # hold limit (or the run would have stopped)
+        lh, gh = st["rt_latency_hist"], st["rt_peer_gap_hist"]
+        assert sum(lh["counts"]) == st["rt_periods"], lh
+        assert abs(lh["max_ms"] - 1e-3 * st["rt_latency_max_us"]) < 1e-3, (lh, st)
+        assert 0.9 * st["rt_periods"] <= sum(gh["counts"]) <= st["rt_periods"], gh
+        assert gh["max_ms"] <= HOLD_MS + 1.0, gh
         assert st["rt_samples"] == st["rt_periods"] and st["rt_periods_skipped"] >= 0
         # every period whose wake-up came after the next deadline is counted, once
         assert st["deadline_misses"] == st["rt_deadline_misses"] == \
@@ -109,10 +117,10 @@ def test_realtime_run_completes_loses_nothing_and_counts_misses(tmp_path):
 
 @pytest.mark.parametrize("victim", ["grind-processd", "grind-dynamicsd"])
 def test_sigkill_of_one_daemon_ends_the_other_in_the_safe_state(tmp_path, victim):
-    # This VM's hypervisor now and then takes the CPU for 6-21 ms, longer than the 5-period
-    # hold limit: such a stall ends the run in the safe state before the kill, as the policy
-    # says (docs/cosim.md), and leaves nothing to test.  Such runs (the victim wrote its own
-    # final status: it was not killed first) are repeated, at most twice.
+    # The default hold limit, in time (docs/cosim.md): a stall of this VM longer than it
+    # would end the run in the safe state before the kill, as the policy says, and leave
+    # nothing to test.  Such runs (the victim wrote its own final status: it was not killed
+    # first) are repeated, at most twice.
     for attempt in range(3):
         work = tmp_path / f"attempt{attempt}"
         work.mkdir()
@@ -126,11 +134,16 @@ def test_sigkill_of_one_daemon_ends_the_other_in_the_safe_state(tmp_path, victim
     assert out["status"][victim] is None          # SIGKILL: no final status written
     assert st["state"] == "safe_stop", st
     assert "peer lost" in st["message"], st
-    # detected within 10 periods of the last message received (hold limit 5, then stop)
-    assert st["rt_hold_periods"] == 5
-    assert 1 <= st["rt_detect_periods"] <= 10, st
+    # the default hold limit is 45 ms in time (docs/cosim.md, the daemons' --help), and the
+    # dead peer is detected within 50 ms of its last message: past the limit, by at most a
+    # period (1 ms) and a wake-up's lateness
+    assert st["rt_hold_periods"] is None and st["rt_hold_ms"] == HOLD_MS, st
+    assert HOLD_MS < st["rt_peer_silence_ms"] <= 50.0, st
+    assert HOLD_MS - 1 <= st["rt_detect_periods"] <= 50, st
     assert st["late"] >= st["rt_detect_periods"] - 1
     assert st["step"] < out["total"] - 1           # stopped mid-run, not at the end
+    if survivor == "grind-dynamicsd":              # the safe state entered once, and counted
+        assert st["safe_stops"] == 1, st
 
 
 def test_restarted_process_daemon_resumes_in_real_time_on_the_same_surface(tmp_path):

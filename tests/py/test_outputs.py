@@ -110,3 +110,48 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
     assert {q.name: q.read_bytes() for q in out.iterdir()} == before
     assert sorted(q.name for q in tmp_path.iterdir()) == ["r"]      # nothing hidden left
+
+
+PEAK = """
+import json, resource, sys
+from grindtools import cli
+rc = cli.main(sys.argv[1:])
+print(json.dumps({"rc": rc, "maxrss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+"""
+
+
+@pytest.mark.parametrize("case", [
+    # cell-heavy: the reference pass on the whole 260 x 210 mm block (5.46 million cells)
+    [],
+    # step-heavy: a 57 x 30 mm workpiece at dt = 3 us (about 160,000 steps)
+    ["--set", "workpiece.width_mm=57", "--set", "workpiece.length_mm=30", "--dt-s", "3e-6"],
+], ids=["cells", "steps"])
+def test_the_run_stays_within_its_memory_estimate(tmp_path, case):
+    # The estimate (tools/grindtools/memory.py: every buffer of the run, summed) is in
+    # summary.json; the process's measured peak (ru_maxrss) stays within 1.2 x of it, and
+    # the estimate is no more than twice the peak (it refuses no run that would fit).
+    import json
+    import sys
+    from conftest import ROOT
+    out = tmp_path / "r"
+    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([sys.executable, "-c", PEAK, "sim", "--out", str(out), "--quiet", *case],
+                       capture_output=True, text=True, env=env, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    peak = json.loads(r.stdout.strip().splitlines()[-1])["maxrss"]
+    est = json.loads((out / "summary.json").read_text())["memory_estimate_bytes"]
+    assert peak <= 1.2 * est, (peak, est)
+    assert est <= 2.0 * peak, (peak, est)
+
+
+def test_a_run_larger_than_the_memory_is_refused_before_it_starts(tmp_path):
+    # dt = 1 ns: 3.2e9 steps, about 1,400 GiB of records; refused with the figures and the
+    # keys to change, before anything is allocated or written (an earlier result kept)
+    out = tmp_path / "r"
+    assert grind_cli("sim", "--out", str(out), *SHORT).returncode == 0
+    before = (out / "summary.json").read_bytes()
+    r = grind_cli("sim", "--out", str(out), "--dt-s", "1e-9", "--quiet")
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and "GiB" in r.stderr and "grid.dt_s" in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1, r.stderr                       # one line
+    assert (out / "summary.json").read_bytes() == before

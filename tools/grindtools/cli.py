@@ -213,6 +213,16 @@ def _interrupt_on_signals() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    _interrupt_on_signals()     # first: a signal while the subcommands load is an interrupt too
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as e:
+        why = f" ({e.args[0]})" if e.args else ""
+        print(f"grind: interrupted{why} while starting; nothing was written", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
     sub = ap.add_subparsers(dest="command", required=True)
     _sim_parser(sub)
@@ -234,7 +244,6 @@ def main(argv: list[str] | None = None) -> int:
     from . import sweep
     sweep.register(sub)
     args = ap.parse_args(argv)
-    _interrupt_on_signals()
     try:
         return args.func(args)
     except cfgmod.ConfigError as e:

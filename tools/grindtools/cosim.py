@@ -379,10 +379,11 @@ def _can_fuzz(url: str, count: int, seed: int, stop_at: float) -> dict[str, int]
 
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
-           hold_periods: int = 5, restart_in_stroke: int = -1,
+           hold_periods: int | None = None, restart_in_stroke: int = -1,
            restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
            checkpoints: bool = True, restart_after: str = "", transport: str = "lcm",
-           can_fuzz: int = 0, hostile: int = 0, log_fail: str = "") -> int:
+           can_fuzz: int = 0, hostile: int = 0, log_fail: str = "",
+           hold_ms: float | None = None) -> int:
     """Runs in the namespace: process daemon, dynamics daemon, each with its own LCM event
     log (--log: DAEMON.lcmlog in work, a restarted process daemon's processd-1.lcmlog);
     writes run.json (with "logs": the files, per daemon, in the order written).
@@ -404,8 +405,10 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
     first axis state) it is stopped (SIGSTOP) for for_s seconds (a test of the hold
     policy: a stalled peer)."""
     d = daemon_paths(build)
-    rt = (["--mode", "realtime", "--period-us", str(period_us), "--hold-periods",
-           str(hold_periods)] if mode == "realtime" else [])
+    hold = (["--hold-periods", str(hold_periods)] if hold_periods is not None and hold_periods >= 0
+            else ["--hold-ms", repr(hold_ms)] if hold_ms is not None and hold_ms >= 0 else [])
+    rt = (["--mode", "realtime", "--period-us", str(period_us), *hold]
+          if mode == "realtime" else [])
     logs: dict[str, list[str]] = {"grind-processd": [], "grind-dynamicsd": []}
 
     def log_arg(name: str) -> list[str]:
@@ -524,7 +527,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
 
 def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: float = 600,
         fuzz: int = 0, mode: str = "lockstep", period_us: int = 1000, kill: str = "",
-        kill_after_s: float = 0.0, hold_periods: int = 5, restart_in_stroke: int = -1,
+        kill_after_s: float = 0.0, hold_periods: int | None = None,
+        hold_ms: float | None = None, restart_in_stroke: int = -1,
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
         checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "",
         transport: str = "lcm", can_fuzz: int = 0, hostile: int = 0,
@@ -559,7 +563,9 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
     argv = [sys.executable, "-m", "grindtools.cosim", "--inside", str(work),
             "--build", str(build), "--timeout-s", str(timeout_s), "--fuzz", str(fuzz),
             "--mode", mode, "--period-us", str(int(period_us)), "--kill", kill,
-            "--kill-after-s", str(kill_after_s), "--hold-periods", str(int(hold_periods)),
+            "--kill-after-s", str(kill_after_s),
+            "--hold-periods", str(-1 if hold_periods is None else int(hold_periods)),
+            "--hold-ms", repr(-1.0 if hold_ms is None else float(hold_ms)),
             "--restart-in-stroke", str(int(restart_in_stroke)), "--restart-after", restart_after,
             "--restart-delay-s", str(restart_delay_s),
             *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
@@ -793,7 +799,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "private network namespace (lo only, multicast route, ttl=0; needs root); each\n"
             "daemon logs every message it sends itself.  --mode realtime runs both daemons on a\n"
             "fixed period instead (--period-us, 1 kHz default; the latest peer message held\n"
-            "for at most --hold-periods periods, then a safe stop).  Writes to DIR:\n"
+            "for at most --hold-ms ms, then a safe stop).  Writes to DIR:\n"
             "  cosim.lcmlog       the LCM log (lcm-logplayer, Python lcm.EventLog): every\n"
             "                     step's axis state and force, every status; checked, and\n"
             "                     anything missing said in summary.json and here\n"
@@ -810,9 +816,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "fixed period, the latest peer message, see docs/cosim.md)")
     p.add_argument("--period-us", type=int, default=1000, metavar="N",
                    help="real-time period in microseconds (default 1000 = 1 kHz)")
-    p.add_argument("--hold-periods", type=int, default=5, metavar="H",
-                   help="real time: use a held peer message for at most H periods, then "
-                        "a safe stop (default 5)")
+    p.add_argument("--hold-ms", type=float, default=None, metavar="MS",
+                   help="real time: use a held peer message for at most MS ms, then a safe "
+                        "stop (default: the daemons' 45 ms, chosen from this machine's "
+                        "stalls: docs/cosim.md)")
+    p.add_argument("--hold-periods", type=int, default=None, metavar="H",
+                   help="real time: the hold limit in periods instead of --hold-ms")
     p.add_argument("--transport", choices=TRANSPORTS, default="lcm",
                    help="how the per-step messages travel: lcm (default) or can (CAN frames "
                         "on a grind-canbus in the namespace, docs/cantransport.md; the bus "
@@ -846,12 +855,17 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.cosim-", dir=out.parent))
     try:
-        if args.hold_periods < 0:
+        if args.hold_periods is not None and args.hold_periods < 0:
             raise cfgmod.ConfigError(f"--hold-periods {args.hold_periods}: expected >= 0")
+        if args.hold_ms is not None and not 0 <= args.hold_ms <= 1e6:
+            raise cfgmod.ConfigError(f"--hold-ms {args.hold_ms}: expected 0..1000000")
+        if args.hold_ms is not None and args.hold_periods is not None:
+            raise cfgmod.ConfigError("--hold-ms and --hold-periods: give one of them")
         if not 10 <= args.period_us <= 1_000_000:
             raise cfgmod.ConfigError(f"--period-us {args.period_us}: expected 10..1000000")
         facts = run(cfg, work, timeout_s=args.timeout_s, mode=args.mode,
                     period_us=args.period_us, hold_periods=args.hold_periods,
+                    hold_ms=args.hold_ms,
                     checkpoints=not args.no_checkpoints, transport=args.transport)
         res = result_of(cfg, facts)
         summ = outputs.summary(res)
@@ -948,7 +962,8 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--period-us", type=int, default=1000)
     ap.add_argument("--kill", default="")
     ap.add_argument("--kill-after-s", type=float, default=0.0)
-    ap.add_argument("--hold-periods", type=int, default=5)
+    ap.add_argument("--hold-periods", type=int, default=-1)
+    ap.add_argument("--hold-ms", type=float, default=-1.0)
     ap.add_argument("--restart-in-stroke", type=int, default=-1)
     ap.add_argument("--restart-delay-s", type=float, default=0.3)
     ap.add_argument("--restart-after", default="")
@@ -966,7 +981,7 @@ def _inside(a) -> int:
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
                   tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after,
-                  a.transport, a.can_fuzz, a.hostile, a.log_fail)
+                  a.transport, a.can_fuzz, a.hostile, a.log_fail, a.hold_ms)
 
 
 if __name__ == "__main__":

@@ -224,7 +224,7 @@ class Process:
         return cls(model=rc.model())
 
     def close(self) -> None:
-        if self._state:
+        if getattr(self, "_state", None):
             lib().grind_state_free(self._state)
             self._state = None
 

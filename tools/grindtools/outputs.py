@@ -140,7 +140,8 @@ def write_forces_csv(path: Path, records: np.ndarray) -> None:
     from .sim import COLUMNS
     idx = [COLUMNS.index(src) for _, src, _, _ in CSV_COLUMNS]
     scale = np.array([sc for _, _, sc, _ in CSV_COLUMNS])
-    table = records[:, idx] * scale
+    table = records[:, idx]          # a copy (fancy index), scaled in place: one table
+    table *= scale
     with path.open("w") as f:
         f.write(",".join(n for n, _, _, _ in CSV_COLUMNS) + "\n")
         np.savetxt(f, table, fmt=[fm for _, _, _, fm in CSV_COLUMNS], delimiter=",")
@@ -357,6 +358,7 @@ def summary(result) -> dict:
                   "ceil(return_stroke_s / dt) steps; in forces.csv with the stroke's pass "
                   "index after its steps, forces 0" if result.return_time_s else None,
         "dt_s": result.si["dt_s"],
+        "memory_estimate_bytes": (getattr(result, "memory_estimate", None) or {}).get("total"),
         "filter_tau_s": result.tau_s,
         "eq11_ratio": result.eq11_ratio if np.isfinite(result.eq11_ratio) else None,
         "warnings": {"contact_not_converged": result.warnings[0],

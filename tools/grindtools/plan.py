@@ -22,13 +22,15 @@ def _h(v: float) -> str:
     return float(v).hex()
 
 
-def make(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
+def make(cfg: cfgmod.Config, budget=None) -> tuple[str, dict, np.ndarray | None]:
     """The run configuration text of cfg, the run's SI values (with tau, ratio, the
     strokes and jobs: (stroke, Pass, steps, first Y); returns: the steps of the return
     after each stroke, 0 after the last or without one; return_time_s: the return's
     stepped time, ceil(return_stroke_s / dt) dt; total_steps) and the initial heights (or
     None).  The programme is made by the library from the text once here, so that a
-    return it refuses is a ConfigError before anything runs."""
+    return it refuses is a ConfigError before anything runs.  budget(nx, ny, total_steps,
+    longest) is called before the initial heights are made (memory.py: a run the machine
+    cannot hold is refused there)."""
     from . import sim
     si = cfgmod.to_si(cfg)
     tau, ratio = 0.0, float("inf")
@@ -103,6 +105,9 @@ def make(cfg: cfgmod.Config) -> tuple[str, dict, np.ndarray | None]:
     else:
         lines.append("machine.kind = none")
     lines += [f"effect = {line}" for line in cfgmod.effect_lines(cfg)]  # the registry's order
+    if budget is not None:
+        budget(model.nx, model.ny, sum(n for _, _, n, _ in jobs) + sum(returns),
+               max([n for _, _, n, _ in jobs] + returns))
     heights = None
     if amp != 0:
         lam = cfg["workpiece"]["initial_waviness_wavelength_mm"] * 1e-3

@@ -131,8 +131,8 @@ class Recorder:
             for name in self.MEANS:
                 pr.means[name] = float(seg[:, native.REC_COLS.index(name)].mean())
         every = self.cfg["output"]["record_every"]
-        self.blocks.append(np.column_stack([rec_pass, np.full(n, s.index), *self._views(rec_pass),
-                                            np.zeros(n)])[::every])
+        blk = np.column_stack([rec_pass, np.full(n, s.index), *self._views(rec_pass), np.zeros(n)])
+        self.blocks.append(blk[::every].copy() if every > 1 else blk)   # a view would keep all
         self.passes.append(pr)
         return pr
 
@@ -146,8 +146,8 @@ class Recorder:
             pr.return_t0_s = float(rows[0, native.REC_COLS.index("t_s")])
         every = self.cfg["output"]["record_every"]
         start = -pr.return_steps % every
-        self.blocks.append(np.column_stack([rows, np.full(n, pr.stroke.index), *self._views(rows),
-                                            np.ones(n)])[start::every])
+        blk = np.column_stack([rows, np.full(n, pr.stroke.index), *self._views(rows), np.ones(n)])
+        self.blocks.append(blk[start::every].copy() if every > 1 else blk)
         pr.return_steps += n
 
     def _views(self, rows: np.ndarray) -> list[np.ndarray]:
@@ -159,7 +159,11 @@ class Recorder:
         return views
 
     def records(self) -> np.ndarray:
-        return np.vstack(self.blocks)
+        """All rows, once: the blocks are let go (the run's memory estimate,
+        memory.py, counts the records once beside them)."""
+        out = np.vstack(self.blocks) if self.blocks else np.empty((0, len(COLUMNS)))
+        self.blocks = [out]
+        return out
 
 
 def _mean_height(h: np.ndarray, si: dict, stroke: Stroke, y_lo: float, y_hi: float, cols: int) -> float:
@@ -190,8 +194,14 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     structure with its effects, and the setpoint source (the programme's passes and the
     return between them) from it; the source's steps run through the loop stroke by
     stroke, each stroke's return after it."""
-    from . import plan
-    text, info, heights = plan.make(cfg)
+    from . import memory, plan
+    every = cfg["output"]["record_every"]
+    need = {}
+
+    def budget(nx, ny, steps, longest):
+        need.update(memory.estimate(nx, ny, steps, longest, every))
+        memory.check(need, nx, ny, steps)
+    text, info, heights = plan.make(cfg, budget)
     si, tau, ratio, jobs = info["si"], info["tau"], info["ratio"], info["jobs"]
     rc = native.RunConf.from_text(text, description_name(cfg))
     proc = native.Process.from_runconf(rc)
@@ -236,6 +246,7 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     st = proc.state
     res = Result(cfg, si, tau, ratio, recorder.records(), recorder.passes, proc.heights(),
                  proc.removed_volume_m3(), list(st.warnings), info["return_time_s"])
+    res.memory_estimate = need
     res.structure = structure_of(cfg, loop.dyn_handle)
     res._loop = loop            # the structure's owner lives as long as the result
     res._source = src
