@@ -155,3 +155,38 @@ def test_a_run_larger_than_the_memory_is_refused_before_it_starts(tmp_path):
     assert "Traceback" not in r.stderr and "GiB" in r.stderr and "grid.dt_s" in r.stderr, r.stderr
     assert r.stderr.count("\n") == 1, r.stderr                       # one line
     assert (out / "summary.json").read_bytes() == before
+
+
+@pytest.mark.parametrize("size", ["1m", "6m"], ids=["daemons_fail", "log_merge_fails"])
+def test_a_full_disk_during_a_cosimulation_says_why_in_one_place(tmp_path, mounts, size):
+    # 1 MiB: the daemons' own records, logs and surface cannot be written (each says so on
+    # its stderr, which reaches the terminal although its text file is on the same full
+    # disk); 6 MiB: the daemons finish, and writing the merged log fails.  Either way: no
+    # traceback, the cause named with the path, an earlier result untouched.
+    import sys
+    from conftest import COSIM_BUILD, cosim_env
+    if COSIM_BUILD is None or os.geteuid() != 0:
+        pytest.skip("needs the co-simulation daemons and root (a namespace, a tmpfs)")
+    fs = tmp_path / "small"
+    if not _tmpfs(fs, f"size={size}"):
+        pytest.skip("cannot mount a tmpfs")
+    mounts.append(fs)
+    earlier = fs / "r"
+    earlier.mkdir()
+    (earlier / "summary.json").write_text('{"earlier": true}\n')
+    (earlier / ".libgrind-result").write_text("libgrind result folder\n")
+    r = subprocess.run([sys.executable, "-m", "grindtools", "cosim", "--out", str(earlier),
+                        "--set", "workpiece.width_mm=57", "--set", "workpiece.length_mm=40",
+                        "--no-pictures", "--quiet"], capture_output=True, text=True,
+                       env=cosim_env(), timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
+    assert "No space left on device" in r.stderr or "disk full" in r.stderr, r.stderr
+    if size == "1m":
+        # the daemons' own words, each line once with its name
+        assert "grind-dynamicsd: the record" in r.stderr and "incomplete" in r.stderr, r.stderr
+        assert "grind-processd: error: cannot write" in r.stderr, r.stderr
+        assert "grind-processd: grind-processd" not in r.stderr
+    else:
+        assert "cosim.lcmlog" in r.stderr and "untouched" in r.stderr, r.stderr
+    assert (earlier / "summary.json").read_text() == '{"earlier": true}\n'

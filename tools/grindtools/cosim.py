@@ -377,6 +377,48 @@ def _can_fuzz(url: str, count: int, seed: int, stop_at: float) -> dict[str, int]
     return sent
 
 
+class _Tee:
+    """A daemon's stdout and stderr (one pipe) copied line by line into a text file in
+    work by a thread, its last lines kept in memory: what the daemon said reaches the
+    user even when the file cannot be written (a full disk)."""
+
+    def __init__(self, proc: subprocess.Popen, path: Path, keep: int = 40):
+        import collections
+        import threading
+        self._threading = threading
+        self.path, self.error = path, ""
+        self._last = collections.deque(maxlen=keep)
+        try:
+            self._f = open(path, "w")
+        except OSError as e:
+            self._f, self.error = None, f"{path}: {e.strerror}"
+        self.follow(proc)
+
+    def follow(self, proc: subprocess.Popen) -> None:
+        self._t = self._threading.Thread(target=self._copy, args=(proc.stdout,), daemon=True)
+        self._t.start()
+
+    def line(self, text: str) -> None:
+        self._last.append(text)
+        if self._f is not None:
+            try:
+                self._f.write(text + "\n")
+                self._f.flush()
+            except OSError as e:
+                self.error = self.error or f"{self.path}: {e.strerror}"
+
+    def _copy(self, pipe) -> None:
+        for raw in iter(pipe.readline, b""):
+            self.line(raw.decode("utf-8", "replace").rstrip("\n"))
+        pipe.close()
+
+    def join(self) -> None:
+        self._t.join(10)
+
+    def tail(self) -> str:
+        return "\n".join(self._last)
+
+
 def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lockstep",
            period_us: int = 1000, kill: str = "", kill_after_s: float = 0.0,
            hold_periods: int | None = None, restart_in_stroke: int = -1,
@@ -426,6 +468,7 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                     "transport": transport}
     hub = None
     tx: list[str] = []
+    tees: dict[str, _Tee] = {}
     try:
         if transport == "can":
             hub, can_url = _start_canbus(build, work, env)
@@ -438,18 +481,18 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                  "--status-out", str(work / "processd.json"), *rt, *tx,
                  *(["--checkpoint-dir", str(ckdir), "--keep-checkpoints", "0"]
                    if checkpoints else [])]
-        with open(work / "processd.txt", "w") as po:
-            procs["grind-processd"] = children.popen(pargv + log_arg("grind-processd"),
-                                                       stdout=po, stderr=subprocess.STDOUT,
-                                                       env=env)
-        with open(work / "dynamicsd.txt", "w") as do:
-            procs["grind-dynamicsd"] = children.popen(
-                [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
-                 "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
-                 "--status-out", str(work / "dynamicsd.json"), *rt, *tx,
-                 *(["--await-resume-s", "10"] if rt and (restart_in_stroke >= 0 or restart_after)
-                   else []), *log_arg("grind-dynamicsd")], stdout=do,
-                stderr=subprocess.STDOUT, env=env)
+        procs["grind-processd"] = children.popen(pargv + log_arg("grind-processd"),
+                                                   stdout=subprocess.PIPE,
+                                                   stderr=subprocess.STDOUT, env=env)
+        tees["grind-processd"] = _Tee(procs["grind-processd"], work / "processd.txt")
+        procs["grind-dynamicsd"] = children.popen(
+            [str(d["grind-dynamicsd"]), "--config", str(work / "run.conf"),
+             "--lcm-url", LCM_URL, "--record", str(work / "records.f64"),
+             "--status-out", str(work / "dynamicsd.json"), *rt, *tx,
+             *(["--await-resume-s", "10"] if rt and (restart_in_stroke >= 0 or restart_after)
+               else []), *log_arg("grind-dynamicsd")], stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, env=env)
+        tees["grind-dynamicsd"] = _Tee(procs["grind-dynamicsd"], work / "dynamicsd.txt")
         if hostile:
             running = lambda: all(p.poll() is None for p in procs.values())
             ready = _wait_for_statuses(build, {"grind-processd", "grind-dynamicsd"},
@@ -485,12 +528,13 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
             first.wait()
             killed_at = time.monotonic() - t0
             time.sleep(0.2)
-            with open(work / "processd.txt", "a") as po:
-                po.write(f"--- SIGKILLed at {killed_at:.3f} s; restarted with --resume ---\n")
-                po.flush()
-                procs["grind-processd"] = children.popen(
-                    pargv + ["--resume"] + log_arg("grind-processd"), stdout=po,
-                    stderr=subprocess.STDOUT, env=env)
+            tees["grind-processd"].join()
+            tees["grind-processd"].line(f"--- SIGKILLed at {killed_at:.3f} s; restarted with "
+                                        "--resume ---")
+            procs["grind-processd"] = children.popen(
+                pargv + ["--resume"] + log_arg("grind-processd"), stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, env=env)
+            tees["grind-processd"].follow(procs["grind-processd"])
             report["restarted"] = {"daemon": "grind-processd", "killed_after_s": killed_at,
                                    "exit_status_of_killed": first.returncode,
                                    "waited_for": ck.name,
@@ -519,7 +563,21 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
     report["exit_status"] = {n: p.returncode for n, p in procs.items()}
     report["wall_s"] = time.monotonic() - t0
     report["logs"] = logs
-    (work / "run.json").write_text(json.dumps(report, indent=2) + "\n")
+    for name, t in tees.items():
+        t.join()
+        report.setdefault("output", {})[name] = t.tail()
+        if t.error:
+            report.setdefault("output_errors", {})[name] = t.error
+        if procs[name].returncode not in (0, None) and name != kill:
+            # a daemon that failed says why on the terminal, also when its text file (on
+            # the same disk as everything else) could not be written
+            for ln in t.tail().splitlines():
+                print(ln if ln.startswith(name) else f"{name}: {ln}", file=sys.stderr)
+    try:
+        (work / "run.json").write_text(json.dumps(report, indent=2) + "\n")
+    except OSError as e:
+        print(f"cannot write {work / 'run.json'}: {e.strerror}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -578,23 +636,23 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
     r = children.run(netns_command(argv), timeout=timeout_s + 60, env=env)
     wall = time.perf_counter() - t0
     if r.returncode != 0 or not (work / "run.json").exists():
-        raise CosimError(f"the namespace runner failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
+        said = "\n  ".join(r.stderr.strip().splitlines()[-20:])
+        raise CosimError(f"the namespace runner failed ({r.returncode}):\n  {said}\n")
     report = json.loads((work / "run.json").read_text())
     status = {}
     for n, f in (("grind-processd", "processd.json"), ("grind-dynamicsd", "dynamicsd.json")):
         p = work / f
         status[n] = json.loads(p.read_text()) if p.exists() else None
     rc = report["exit_status"]
+    if not kill and (rc.get("grind-dynamicsd") != 0 or rc.get("grind-processd") != 0):
+        said = "; ".join(f"{n}: {t.strip()[-500:]}" for n, t in report.get("output", {}).items()
+                         if t.strip())
+        raise CosimError(f"a daemon failed: exit status {rc}; {said}")
     logcheck = merge_logs(work, report, status, mode, info["total_steps"], _segments(info),
                           ended_early=bool(kill))
     if kill:
         return {"records": None, "heights": None, "status": status, "report": report,
                 "info": info, "wall_s": wall, "log": logcheck}
-    if rc.get("grind-dynamicsd") != 0 or rc.get("grind-processd") != 0:
-        logs = "; ".join(f"{n}: {(work / t).read_text().strip()[-500:]}"
-                         for n, t in (("processd", "processd.txt"), ("dynamicsd", "dynamicsd.txt"))
-                         if (work / t).exists())
-        raise CosimError(f"a daemon failed: exit status {rc}; {logs}")
     rec = np.fromfile(work / "records.f64", dtype=np.float64).reshape(-1, len(native.REC_COLS))
     h = np.fromfile(work / "surface.f64", dtype=np.float64).reshape(info["nx"], info["ny"])
     ckpts = {int(p.stem.split("-")[1]): p for p in (work / "checkpoints").glob("stroke-*.ckpt")
@@ -692,14 +750,17 @@ def merge_logs(work: Path, report: dict, status: dict, mode: str,
                                         f"{ch} events, it logged {n}")
     # by send time; heapq.merge keeps each file's own order, whatever its clock did
     out = work / "cosim.lcmlog"
-    w = lcm.EventLog(str(out), "w", overwrite=True)
     channels: dict[str, int] = {}
     n_events = 0
-    for ut, ch, data in heapq.merge(*streams, key=lambda e: e[0]):
-        w.write_event(ut, ch, data)
-        channels[ch] = channels.get(ch, 0) + 1
-        n_events += 1
-    w.close()
+    try:
+        w = lcm.EventLog(str(out), "w", overwrite=True)
+        for ut, ch, data in heapq.merge(*streams, key=lambda e: e[0]):
+            w.write_event(ut, ch, data)
+            channels[ch] = channels.get(ch, 0) + 1
+            n_events += 1
+        w.close()
+    except OSError as e:   # lcm's errors name no file
+        raise OSError(e.errno, e.strerror or str(e), str(out)) from None
 
     def steps(ch: str, decode, files=None) -> set[int]:
         got = set()
@@ -889,6 +950,12 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         outputs.staged(out, write)
     except CosimError as e:
         print(f"grind cosim: error: {e} (files kept in {work})", file=sys.stderr)
+        return 1
+    except OSError as e:   # a full disk or a folder that cannot be written, after the run
+        shutil.rmtree(work, ignore_errors=True)
+        where = e.filename or work
+        print(f"grind cosim: error: cannot write {where}: {e.strerror}; the run's files in "
+              f"{work} were removed, an earlier result in {out} is untouched", file=sys.stderr)
         return 1
     except BaseException:   # an interrupt (the daemons are stopped), a bad value, a full disk
         shutil.rmtree(work, ignore_errors=True)
