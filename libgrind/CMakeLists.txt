@@ -7,6 +7,7 @@ set(GRIND_SOURCES
   src/engage.c
   src/force.c
   src/filter.c
+  src/table.c        # tables of doubles as CSV text (the tools' forces.csv)
   src/step.c
   src/programme.c
   src/loop.c

@@ -190,3 +190,30 @@ def test_a_full_disk_during_a_cosimulation_says_why_in_one_place(tmp_path, mount
     else:
         assert "cosim.lcmlog" in r.stderr and "untouched" in r.stderr, r.stderr
     assert (earlier / "summary.json").read_text() == '{"earlier": true}\n'
+
+
+def test_the_librarys_csv_writer_writes_what_numpy_savetxt_writes(tmp_path):
+    # forces.csv is formatted by libgrind (grind_table_write_csv); numpy's savetxt with the
+    # same formats is the independent reference, byte for byte: signs, tiny and huge
+    # magnitudes, exact integers, nan and infinities, integer columns
+    import numpy as np
+    from grindtools import native
+    rng = np.random.default_rng(3)
+    t = rng.normal(size=(5000, 6)) * 10.0 ** rng.integers(-30, 30, size=(5000, 6))
+    t[:7, 2] = [np.nan, np.inf, -np.inf, 0.0, -0.0, 1e300, 5e-324]
+    t[:, 4] = rng.integers(-10**6, 10**6, size=5000)
+    t[:, 5] = np.round(t[:, 5])
+    ints = [False, False, False, False, True, False]
+    native.write_csv(tmp_path / "c.csv", "a,b,c,d,e,f\n", t, ints, 9)
+    with (tmp_path / "n.csv").open("w") as f:
+        f.write("a,b,c,d,e,f\n")
+        np.savetxt(f, t, fmt=["%d" if i else "%.9g" for i in ints], delimiter=",")
+    assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "n.csv").read_bytes()
+
+
+def test_the_csv_writer_names_the_file_it_cannot_write(tmp_path):
+    import numpy as np
+    from grindtools import native
+    with pytest.raises(OSError) as e:
+        native.write_csv(tmp_path / "missing" / "x.csv", "a\n", np.zeros((3, 1)))
+    assert "missing/x.csv" in str(e.value) and "No such file" in str(e.value)

@@ -49,3 +49,21 @@ def test_bad_cutoffs():
         waviness(np.zeros(1000), 0.01, 2.0, 1.0)
     with pytest.raises(ValueError):
         waviness(np.zeros(100), 0.01, 0.8, 25.0)
+
+
+@pytest.mark.parametrize("n, spacing, cutoff", [(26000, 0.01, 25.0), (26000, 0.01, 0.8),
+                                                (300, 0.01, 0.8), (400, 0.05, 25.0)])
+def test_gaussian_mean_line_equals_scipys_gaussian_filter(n, spacing, cutoff):
+    # The filter is numpy's (no scipy import on ./grind sim's path); scipy.ndimage's
+    # gaussian_filter1d with the same standard deviation, 'nearest' ends and a truncation
+    # at 4 standard deviations is the independent reference (also a kernel longer than
+    # the profile: 400 samples, radius 940).
+    from scipy.ndimage import gaussian_filter1d
+    from grindtools import surface as S
+    rng = np.random.default_rng(7)
+    z = np.cumsum(rng.normal(size=n)) * 0.01 + np.sin(np.arange(n) * 0.01)
+    sigma = S.ALPHA * cutoff / math.sqrt(2 * math.pi) / spacing
+    want = gaussian_filter1d(z, sigma, mode="nearest", truncate=4.0)
+    got = S.gaussian_mean_line(z, spacing, cutoff)
+    assert got.shape == want.shape
+    assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))

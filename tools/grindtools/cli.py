@@ -64,6 +64,8 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_config_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    p.add_argument("--no-pictures", action="store_true",
+                   help="skip the PNG pictures (the other files are written as always)")
     p.add_argument("--motion", metavar="FILE",
                    help="run the motion a CNC commanded (the cnc_periods.csv of ./grind cosim "
                         "--cnc, grind-dynamicsd --cnc-log) instead of the programme: the same "
@@ -111,33 +113,59 @@ def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
 
 
 def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str = "",
-                    pictures: bool = True) -> None:
+                    pictures: bool = True, painter=None) -> None:
     """The files of a run (./grind sim and ./grind cosim write the same): forces.csv,
     summary.json (with the ISO 25178 height parameters of the ground region added to
     summ), surface.gsf, surface.x3p, waviness.csv and the pictures (surface, shaded
-    relief, forces, waviness); label is added to the pictures' titles."""
+    relief, forces, waviness); label is added to the pictures' titles.  The pictures are
+    drawn by painter (plots.Painter: a forked process, while this one writes the files),
+    or here when it is None."""
+    import threading
     from . import outputs, plots
     dx, dy = res.si["dx_m"], res.si["dy_m"]
-    outputs.write_forces_csv(tmp / "forces.csv", res.records)
-    summ.update(outputs.areal_parameters(res))
-    outputs.write_json(tmp / "summary.json", summ)
-    outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
-    outputs.write_x3p(tmp / "surface.x3p", res.heights_m, dx, dy, f"libgrind surface{label}")
     w = outputs.waviness_of(res)
-    if w is not None:
-        outputs.write_waviness_csv(tmp / "waviness.csv", w)
-    if not pictures:
-        return
-    plots.surface_png(tmp / "surface.png", res.heights_m, dx, dy,
-                      "ground surface (height relative to the original top face)" + label)
-    plots.surface_render_png(tmp / "surface_render.png", res.heights_m, dx, dy,
-                             "ground surface, shaded relief" + label)
-    plots.forces_png(tmp / "forces.png", res.records,
-                     "process-frame forces (normal Fn, tangential Ft)" + label,
-                     cfg["view"]["lowpass_hz"])
-    if w is not None:
-        x_mm = summ["waviness"]["profile_x_mm"]
-        plots.waviness_png(tmp / "waviness.png", w, x_mm, "waviness profile along Y" + label)
+    if pictures:
+        painter = painter or plots.Painter.here()
+        painter.submit(tmp / "surface_render.png", plots.prepare_render(
+            res.heights_m, dx, dy, "ground surface, shaded relief" + label))
+        painter.submit(tmp / "surface.png", plots.prepare_surface(
+            res.heights_m, dx, dy, "ground surface (height relative to the original top face)"
+            + label))
+        painter.submit(tmp / "forces.png", plots.prepare_forces(
+            res.records, "process-frame forces (normal Fn, tangential Ft)" + label,
+            cfg["view"]["lowpass_hz"]))
+        if w is not None:
+            painter.submit(tmp / "waviness.png", plots.prepare_waviness(
+                w, summ["waviness"]["profile_x_mm"], "waviness profile along Y" + label))
+    # surface.x3p (zlib) and forces.csv (the library's formatting) let go of the
+    # interpreter: each is written by a thread while this one writes the rest
+    failed: list[BaseException] = []
+
+    def job(fn, *a):
+        def run():
+            try:
+                fn(*a)
+            except BaseException as e:   # said by the main thread
+                failed.append(e)
+        t = threading.Thread(target=run, name=str(a[0].name))
+        t.start()
+        return t
+    threads = [job(outputs.write_x3p, tmp / "surface.x3p", res.heights_m, dx, dy,
+                   f"libgrind surface{label}"),
+               job(outputs.write_forces_csv, tmp / "forces.csv", res.records)]
+    try:
+        summ.update(outputs.areal_parameters(res))
+        outputs.write_json(tmp / "summary.json", summ)
+        outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
+        if w is not None:
+            outputs.write_waviness_csv(tmp / "waviness.csv", w)
+    finally:
+        for t in threads:
+            t.join()
+    if failed:
+        raise failed[0]
+    if pictures:
+        painter.finish()
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -158,16 +186,19 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.motion:
         from . import motion
         return motion.cmd_sim_motion(args, cfg)
-    t0 = time.perf_counter()
-    res = sim.run(cfg, progress=False if args.quiet else None)
-    wall = time.perf_counter() - t0
-    summ = outputs.summary(res)
-    summ["wall_time_s"] = wall
+    from . import plots
+    # the pictures' process first: it imports matplotlib while the simulation runs
+    with (plots.Painter() if not args.no_pictures else plots.Painter.here()) as painter:
+        t0 = time.perf_counter()
+        res = sim.run(cfg, progress=False if args.quiet else None)
+        wall = time.perf_counter() - t0
+        summ = outputs.summary(res)
+        summ["wall_time_s"] = wall
 
-    def write(tmp: Path) -> None:
-        write_run_files(tmp, res, summ, cfg, "")
+        def write(tmp: Path) -> None:
+            write_run_files(tmp, res, summ, cfg, "", not args.no_pictures, painter)
 
-    outputs.staged(out, write)
+        outputs.staged(out, write)
     if not args.quiet:
         fmt = lambda v, f: "n/a" if v is None else format(v, f)
         print(f"sim: {summ['steps']} steps ({summ['simulated_time_s']:.3f} s simulated) in "

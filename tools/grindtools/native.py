@@ -123,6 +123,26 @@ def lowpass1(x: np.ndarray, alpha: float, state: float) -> tuple[np.ndarray, flo
     return y, st.value
 
 
+def write_csv(path, header: str, table: np.ndarray, integer: list[bool] | None = None,
+              digits: int = 9) -> None:
+    """grind_table_write_csv: table (rows x columns of float64) to path as CSV, each value
+    %.{digits}g or, in the integer columns, its integer part; OSError naming the path
+    (a full disk, a read-only folder)."""
+    t = np.ascontiguousarray(table, dtype=np.float64)
+    if t.ndim != 2:
+        raise ValueError("write_csv: a 2-D table")
+    flags = (C.c_ubyte * t.shape[1])(*([int(bool(x)) for x in integer] if integer
+                                       else [0] * t.shape[1]))
+    err = C.create_string_buffer(1024)
+    rc = lib().grind_table_write_csv(os.fsencode(path), header.encode(),
+                                     t.ctypes.data_as(C.POINTER(C.c_double)), t.shape[0],
+                                     t.shape[1], flags, digits, err, len(err))
+    if rc != 0:
+        msg = err.value.decode(errors="replace")
+        what = msg.partition(": ")[2] or msg
+        raise OSError(rc, what, str(path))
+
+
 def _find_library() -> Path:
     env = os.environ.get("GRIND_LIB")
     candidates = [Path(env)] if env else []
@@ -154,6 +174,9 @@ def _load() -> C.CDLL:
                                             P(C.c_double), P(C.c_double)]),
         "grind_lowpass1": (None, [P(C.c_double), P(C.c_double), C.c_int64, C.c_double,
                                   P(C.c_double)]),
+        "grind_table_write_csv": (C.c_int, [C.c_char_p, C.c_char_p, P(C.c_double), C.c_int64,
+                                            C.c_int, P(C.c_ubyte), C.c_int, C.c_char_p,
+                                            C.c_size_t]),
         "grind_zbuffer_rebase": (None, [P(Model), P(State), C.c_double]),
         "grind_zbuffer_heights": (None, [P(Model), P(State), P(C.c_double)]),
         "grind_zbuffer_removed_volume": (C.c_double, [P(Model), P(State)]),

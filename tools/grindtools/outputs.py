@@ -142,9 +142,11 @@ def write_forces_csv(path: Path, records: np.ndarray) -> None:
     scale = np.array([sc for _, _, sc, _ in CSV_COLUMNS])
     table = records[:, idx]          # a copy (fancy index), scaled in place: one table
     table *= scale
-    with path.open("w") as f:
-        f.write(",".join(n for n, _, _, _ in CSV_COLUMNS) + "\n")
-        np.savetxt(f, table, fmt=[fm for _, _, _, fm in CSV_COLUMNS], delimiter=",")
+    # formatted by the library (grind_table_write_csv): what np.savetxt with these formats
+    # writes, byte for byte (tests/py/test_outputs.py), ten times as fast
+    assert {fm for *_, fm in CSV_COLUMNS} <= {"%.9g", "%d"}
+    native.write_csv(path, ",".join(n for n, _, _, _ in CSV_COLUMNS) + "\n", table,
+                     [fm == "%d" for *_, fm in CSV_COLUMNS], 9)
 
 
 def write_gsf(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
@@ -298,14 +300,22 @@ def profile_column(result) -> int:
 
 
 def waviness_of(result):
-    """The waviness (surface.waviness) of the profile along Y at profile_column, um."""
+    """The waviness (surface.waviness) of the profile along Y at profile_column, um
+    (computed once a result)."""
+    if "_waviness" in getattr(result, "__dict__", {}):
+        return result._waviness
     from .surface import waviness
     s = result.cfg["surface"]
     z_um = result.heights_m[profile_column(result)] * 1e6
     try:
-        return waviness(z_um, result.si["dy_m"] * 1e3, s["lambda_c_mm"], s["lambda_f_mm"])
+        w = waviness(z_um, result.si["dy_m"] * 1e3, s["lambda_c_mm"], s["lambda_f_mm"])
     except ValueError:
-        return None  # a workpiece shorter than the long cut-off has no waviness figure
+        w = None  # a workpiece shorter than the long cut-off has no waviness figure
+    try:
+        result._waviness = w
+    except AttributeError:
+        pass
+    return w
 
 
 def summary(result) -> dict:
@@ -377,9 +387,7 @@ def summary(result) -> dict:
 
 
 def write_waviness_csv(path: Path, w) -> None:
-    with path.open("w") as f:
-        f.write("y_mm,waviness_um\n")
-        np.savetxt(f, np.column_stack([w.position, w.profile]), fmt="%.9g", delimiter=",")
+    native.write_csv(path, "y_mm,waviness_um\n", np.column_stack([w.position, w.profile]))
 
 
 def write_json(path: Path, obj: dict) -> None:

@@ -1,18 +1,31 @@
-"""Pictures of a run: the ground surface and the force time series (matplotlib, Agg)."""
+"""Pictures of a run: the ground surface and the force time series (matplotlib, Agg).
+
+Each picture is made in two parts: prepare_* reduces the run's data (numpy, in the caller's
+process) to what the picture can show -- the surface to at most PICTURE_COLS columns, the
+force series to a min/max envelope per pixel column -- and draw_* draws that with
+matplotlib.  The files (surface.gsf, surface.x3p, forces.csv) keep the full resolution.
+Painter draws in a forked process that imports matplotlib while the simulation runs, so
+that a ./grind sim pays neither the import nor the drawing on its own critical path; the
+*_png functions draw in the caller's process, for everyone else.
+
+matplotlib is used through its object API (Figure, FigureCanvasAgg) without pyplot, and
+the layout is fixed (no tight_layout, which draws every figure twice to measure it).
+"""
 
 from __future__ import annotations
 
+import os
+import pickle
+import signal
+import struct
+import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from . import native  # noqa: E402
+import numpy as np
 
 PICTURE_COLS = 1600   # Y samples a surface picture keeps: more than the axes' pixels
+ENVELOPE_COLS = 2000  # time bins of the force picture (min and max each): ~2 per pixel
+DPI = 110
 
 
 def reduced(a: np.ndarray, cols: int = PICTURE_COLS) -> np.ndarray:
@@ -33,53 +46,40 @@ def _shown_ny(ny: int, cols: int = PICTURE_COLS) -> int:
     return ny if k <= 1 else (ny // k) * k
 
 
-def surface_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
+def envelope(t: np.ndarray, v: np.ndarray, bins: int = ENVELOPE_COLS) -> tuple[np.ndarray, np.ndarray]:
+    """The series (t, v) as a line through each bin's minimum and maximum, in time order
+    within the bin: drawn as a line it covers the pixels the full series would (a bin is
+    at most half a pixel wide), with 2 points a bin instead of all of them."""
+    n = len(v)
+    if n <= 2 * bins:
+        return t, v
+    k = -(-n // bins)
+    m = n // k
+    vv, tt = v[:m * k].reshape(m, k), t[:m * k].reshape(m, k)
+    lo, hi = vv.argmin(axis=1), vv.argmax(axis=1)
+    first, last = np.minimum(lo, hi), np.maximum(lo, hi)
+    rows = np.arange(m)
+    idx = np.stack([first, last], axis=1)
+    tt2 = tt[rows[:, None], idx].ravel()
+    vv2 = vv[rows[:, None], idx].ravel()
+    if m * k < n:  # the tail, as it is
+        tt2, vv2 = np.concatenate([tt2, t[m * k:]]), np.concatenate([vv2, v[m * k:]])
+    return tt2, vv2
+
+
+# ---- prepare: numpy, small results ------------------------------------------------------
+
+def prepare_surface(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> dict:
     """Height map in um relative to the original top face: Y (feed) across, X (traverse) up."""
     nx, ny = heights_m.shape
-    z_um = reduced(heights_m) * 1e6
-    lo, hi = heights_m.min() * 1e6, heights_m.max() * 1e6   # the full surface's scale
-    fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
-    im = ax.imshow(z_um, origin="lower", aspect="auto", cmap="viridis", interpolation="antialiased",
-                   extent=(0, _shown_ny(ny) * dy_m * 1e3, 0, nx * dx_m * 1e3), vmin=lo, vmax=hi)
-    ax.set_xlabel("Y, table feed (mm)")
-    ax.set_ylabel("X, traverse (mm)")
-    ax.set_title(title)
-    fig.colorbar(im, ax=ax, label="height (um)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return {"kind": "surface", "z_um": reduced(heights_m) * 1e6,
+            "lo": float(heights_m.min() * 1e6), "hi": float(heights_m.max() * 1e6),
+            "extent": (0, _shown_ny(ny) * dy_m * 1e3, 0, nx * dx_m * 1e3), "title": title}
 
 
-def forces_png(path: Path, records: np.ndarray, title: str, lowpass_hz: float,
-               max_points: int = 200_000) -> None:
-    """Normal and tangential force (process frame): raw, the eq. 11 output filter and the
-    paper's low-pass view (§4.2); the MRR below."""
-    from .sim import COLUMNS
-    step = max(1, len(records) // max_points)
-    r = records[::step]
-    col = COLUMNS.index
-    t = r[:, col("t_s")]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), dpi=110, sharex=True)
-    a1.plot(t, r[:, col("fn_raw_N")], color="0.7", lw=0.5, label="Fn raw")
-    a1.plot(t, r[:, col("ft_raw_N")], color="0.82", lw=0.5, label="Ft raw")
-    a1.plot(t, r[:, col("fn_lowpass_N")], color="C0", lw=1.1, label=f"Fn {lowpass_hz:g} Hz low-pass")
-    a1.plot(t, r[:, col("ft_lowpass_N")], color="C1", lw=1.1, label=f"Ft {lowpass_hz:g} Hz low-pass")
-    a1.set_ylabel("force (N)")
-    a1.legend(loc="upper right", fontsize=8, ncol=2)
-    a1.set_title(title)
-    a2.plot(t, r[:, col("mrr_m3_per_s")] * 1e9, color="C2", lw=1.0)
-    a2.set_ylabel("MRR (mm^3/s)")
-    a2.set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float,
-                       title: str) -> None:
+def prepare_render(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> dict:
     """A shaded relief of the surface's deviation from its mean plane, as the eye sees
     waviness under raking light on the real part (the paper's Fig. 6)."""
-    from matplotlib.colors import LightSource
     nx, ny = heights_m.shape
     width_m = nx * dx_m
     if nx < 2:   # a strip one column wide (./grind gap's): shade it as two equal columns
@@ -95,35 +95,263 @@ def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: flo
     zm = z.mean()
     bx = (z.mean(axis=1) @ x) / (x @ x) if nx > 1 else 0.0
     by = (z.mean(axis=0) @ y) / (y @ y) if ny > 1 else 0.0
-    dmin = (z - (zm + bx * x[:, None] + by * y[None, :])).min()
-    dmax = (z - (zm + bx * x[:, None] + by * y[None, :])).max()
+    # the full grid's extremes of the deviation, one row of the plane at a time
+    plane_x = zm + bx * x
+    by_y = by * y
+    dmin, dmax = np.inf, -np.inf
+    for i in range(nx):
+        r = z[i] - plane_x[i] - by_y
+        dmin, dmax = min(dmin, float(r.min())), max(dmax, float(r.max()))
     zr = reduced(z)
     yr = reduced(y[None, :])[0]
     dev = zr - (zm + bx * x[:, None] + by * yr[None, :])
     dyr = dy_m * _shown_ny(ny) / zr.shape[1]
-    ls = LightSource(azdeg=315, altdeg=35)
     lo, hi = np.percentile(dev, [2, 98])  # edges (entry, exit dig-in) must not set the scale
-    shaded = ls.shade(np.clip(dev, lo, hi).T, cmap=plt.get_cmap("copper"), vmin=lo, vmax=hi,
-                      vert_exag=2e3 * dyr / 1e-5, blend_mode="soft", dx=dyr * 1e6,
-                      dy=dx_m * 1e6)
-    fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
-    ax.imshow(np.transpose(shaded, (1, 0, 2)), origin="lower", aspect="auto",
-              extent=(0, _shown_ny(ny) * dy_m * 1e3, 0, width_m * 1e3))
-    ax.set_xlabel("Y, table feed (mm)")
-    ax.set_ylabel("X, traverse (mm)")
-    ax.set_title(title + f"  (deviation from plane: {dmin:.2f} .. {dmax:.2f} um)")
-    fig.tight_layout()
+    return {"kind": "render", "dev": dev, "lo": float(lo), "hi": float(hi),
+            "vert_exag": 2e3 * dyr / 1e-5, "dxp": dyr * 1e6, "dyp": dx_m * 1e6,
+            "extent": (0, _shown_ny(ny) * dy_m * 1e3, 0, width_m * 1e3),
+            "title": title + f"  (deviation from plane: {dmin:.2f} .. {dmax:.2f} um)"}
+
+
+def prepare_forces(records: np.ndarray, title: str, lowpass_hz: float) -> dict:
+    """Normal and tangential force (process frame): raw and the paper's low-pass view
+    (§4.2); the MRR below.  Each series as its envelope (envelope())."""
+    from .sim import COLUMNS
+    col = COLUMNS.index
+    t = records[:, col("t_s")]
+    lines = {}
+    for name in ("fn_raw_N", "ft_raw_N", "fn_lowpass_N", "ft_lowpass_N"):
+        lines[name] = envelope(t, records[:, col(name)])
+    lines["mrr"] = envelope(t, records[:, col("mrr_m3_per_s")] * 1e9)
+    return {"kind": "forces", "lines": lines, "title": title, "lowpass_hz": lowpass_hz}
+
+
+def prepare_waviness(w, x_mm: float, title: str) -> dict:
+    return {"kind": "waviness", "position": w.position, "profile": w.profile,
+            "title": f"{title} at X = {x_mm:.1f} mm: Wt = {w.wt:.3f} um, Wa = {w.wa:.3f} um"}
+
+
+# ---- draw: matplotlib ---------------------------------------------------------------------
+
+def _figure(size):
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=size, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def draw(path: Path, p: dict) -> None:
+    """Draws a prepared picture p into path (PNG)."""
+    kind = p["kind"]
+    if kind == "surface":
+        fig = _figure((10, 4.2))
+        ax = fig.add_axes((0.075, 0.12, 0.80, 0.80))
+        cax = fig.add_axes((0.89, 0.12, 0.02, 0.80))
+        im = ax.imshow(p["z_um"], origin="lower", aspect="auto", cmap="viridis",
+                       interpolation="antialiased", extent=p["extent"], vmin=p["lo"],
+                       vmax=p["hi"])
+        ax.set_xlabel("Y, table feed (mm)")
+        ax.set_ylabel("X, traverse (mm)")
+        ax.set_title(p["title"])
+        fig.colorbar(im, cax=cax, label="height (um)")
+    elif kind == "render":
+        from matplotlib import colormaps
+        from matplotlib.colors import LightSource
+        ls = LightSource(azdeg=315, altdeg=35)
+        shaded = ls.shade(np.clip(p["dev"], p["lo"], p["hi"]).T, cmap=colormaps["copper"],
+                          vmin=p["lo"], vmax=p["hi"], vert_exag=p["vert_exag"],
+                          blend_mode="soft", dx=p["dxp"], dy=p["dyp"])
+        fig = _figure((10, 4.2))
+        ax = fig.add_axes((0.075, 0.12, 0.905, 0.80))
+        ax.imshow(np.transpose(shaded, (1, 0, 2)), origin="lower", aspect="auto",
+                  extent=p["extent"])
+        ax.set_xlabel("Y, table feed (mm)")
+        ax.set_ylabel("X, traverse (mm)")
+        ax.set_title(p["title"])
+    elif kind == "forces":
+        fig = _figure((10, 6))
+        a1 = fig.add_axes((0.075, 0.52, 0.905, 0.42))
+        a2 = fig.add_axes((0.075, 0.08, 0.905, 0.38), sharex=a1)
+        L, hz = p["lines"], p["lowpass_hz"]
+        a1.plot(*L["fn_raw_N"], color="0.7", lw=0.5, label="Fn raw")
+        a1.plot(*L["ft_raw_N"], color="0.82", lw=0.5, label="Ft raw")
+        a1.plot(*L["fn_lowpass_N"], color="C0", lw=1.1, label=f"Fn {hz:g} Hz low-pass")
+        a1.plot(*L["ft_lowpass_N"], color="C1", lw=1.1, label=f"Ft {hz:g} Hz low-pass")
+        a1.set_ylabel("force (N)")
+        a1.legend(loc="upper right", fontsize=8, ncol=2)
+        a1.set_title(p["title"])
+        a1.tick_params(labelbottom=False)
+        a2.plot(*L["mrr"], color="C2", lw=1.0)
+        a2.set_ylabel("MRR (mm^3/s)")
+        a2.set_xlabel("time (s)")
+    elif kind == "waviness":
+        fig = _figure((10, 3.2))
+        ax = fig.add_axes((0.075, 0.16, 0.905, 0.74))
+        ax.plot(p["position"], p["profile"], color="C3", lw=0.9)
+        ax.set_xlabel("Y, table feed (mm)")
+        ax.set_ylabel("waviness (um)")
+        ax.set_title(p["title"])
+        ax.grid(alpha=0.3)
+    else:
+        raise ValueError(f"unknown picture {kind!r}")
     fig.savefig(path)
-    plt.close(fig)
+
+
+# ---- in the caller's process ------------------------------------------------------------
+
+def surface_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
+    draw(path, prepare_surface(heights_m, dx_m, dy_m, title))
+
+
+def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float,
+                       title: str) -> None:
+    draw(path, prepare_render(heights_m, dx_m, dy_m, title))
+
+
+def forces_png(path: Path, records: np.ndarray, title: str, lowpass_hz: float) -> None:
+    draw(path, prepare_forces(records, title, lowpass_hz))
 
 
 def waviness_png(path: Path, w, x_mm: float, title: str) -> None:
-    fig, ax = plt.subplots(figsize=(10, 3.2), dpi=110)
-    ax.plot(w.position, w.profile, color="C3", lw=0.9)
-    ax.set_xlabel("Y, table feed (mm)")
-    ax.set_ylabel("waviness (um)")
-    ax.set_title(f"{title} at X = {x_mm:.1f} mm: Wt = {w.wt:.3f} um, Wa = {w.wa:.3f} um")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    draw(path, prepare_waviness(w, x_mm, title))
+
+
+# ---- in a forked process ----------------------------------------------------------------
+
+def _send(fd: int, obj) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    os.write(fd, struct.pack("<Q", len(data)))
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _recv(fd: int):
+    def exact(n: int) -> bytes:
+        buf = bytearray()
+        while len(buf) < n:
+            chunk = os.read(fd, n - len(buf))
+            if not chunk:
+                raise EOFError
+            buf += chunk
+        return bytes(buf)
+    n, = struct.unpack("<Q", exact(8))
+    return pickle.loads(exact(n))
+
+
+class Painter:
+    """Draws pictures in a forked child: started before the simulation, it imports
+    matplotlib while the parent computes; submit() hands it a prepared picture and the
+    file to write, finish() waits for every one and raises OSError with the child's message
+    if one failed.  The child dies with the parent (PR_SET_PDEATHSIG) and is killed by
+    close() when the parent is interrupted; it writes nothing but the files it is given.
+    Where fork is not available or fails, it draws in the caller's process instead."""
+
+    def __init__(self):
+        self.pid = 0
+        self._jobs = 0
+        try:
+            r1, w1 = os.pipe()
+            r2, w2 = os.pipe()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            pid = os.fork()
+        except (OSError, AttributeError):
+            return
+        if pid == 0:          # the child
+            os.close(w1)
+            os.close(r2)
+            code = 0
+            try:
+                _child(r1, w2)
+            except BaseException:
+                code = 1
+            os._exit(code)
+        os.close(r1)
+        os.close(w2)
+        self.pid, self._to, self._from = pid, w1, r2
+
+    @classmethod
+    def here(cls) -> "Painter":
+        """A painter that draws in the caller's process (no fork)."""
+        p = cls.__new__(cls)
+        p.pid, p._jobs = 0, 0
+        return p
+
+    def submit(self, path: Path, prepared: dict) -> None:
+        if not self.pid:
+            draw(path, prepared)
+            return
+        _send(self._to, ("draw", str(path), prepared))
+        self._jobs += 1
+
+    def finish(self) -> None:
+        """Waits for the pictures submitted so far."""
+        if not self.pid:
+            return
+        try:
+            _send(self._to, ("done",))
+            errors = []
+            for _ in range(self._jobs):
+                ok, msg = _recv(self._from)
+                if not ok:
+                    errors.append(msg)
+        except (EOFError, OSError) as e:
+            errors = [f"the picture process ended early ({e.__class__.__name__})"]
+        self._reap()
+        if errors:
+            raise OSError(errors[0])
+
+    def close(self) -> None:
+        """Stops the child if it still runs (an interrupt, an error before finish)."""
+        if self.pid:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            self._reap()
+
+    def _reap(self) -> None:
+        for fd in (self._to, self._from):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        try:
+            os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            pass
+        self.pid = 0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _child(rfd: int, wfd: int) -> None:
+    """The painter's loop: matplotlib imported at once, then each job drawn."""
+    try:
+        import ctypes
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG: die with the parent
+    except (OSError, AttributeError):
+        pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent handles Ctrl-C, then kills us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    _figure((1, 1))                                   # imports matplotlib and its Agg backend
+    import matplotlib.colors  # noqa: F401
+    while True:
+        msg = _recv(rfd)
+        if msg[0] == "done":
+            return
+        _, path, prepared = msg
+        try:
+            draw(Path(path), prepared)
+            _send(wfd, (True, ""))
+        except Exception as e:   # a full disk, a read-only folder: said by the parent
+            _send(wfd, (False, f"{path}: {e}"))

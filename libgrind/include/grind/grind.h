@@ -111,6 +111,16 @@ GRIND_API int grind_filter_tau_eq11(double table_speed_m_per_s, double dy_m,
 GRIND_API void grind_lowpass1(const double* x, double* y, int64_t n, double alpha,
                               double* state);
 
+/* Writes a table of doubles (nrows rows of ncols, row-major) to path as CSV text: the
+ * header as given (with its newline), then a line per row, the values separated by
+ * commas, column c as %.{digits}g (nan, inf, -inf as Python prints them) or, where
+ * integer[c] is non-zero, as its integer part (integer may be NULL: none).  GRIND_OK, or
+ * GRIND_EIO (GRIND_EINVAL, GRIND_ENOMEM) with a message in err naming path and the cause
+ * (a full disk is found at the latest when the file is closed). */
+GRIND_API int grind_table_write_csv(const char* path, const char* header, const double* rows,
+                                    int64_t nrows, int ncols, const unsigned char* integer,
+                                    int digits, char* err, size_t errsz);
+
 /* ------------------------------------------------------------------------------------ */
 /* Model (constant during a run)                                                         */
 /* ------------------------------------------------------------------------------------ */
