@@ -45,9 +45,12 @@ MACHINE = ROOT / "examples" / "machine_paper.toml"
 # The reference cut: the defaults (the paper's wheel, grid, force model, 200 N/um contact,
 # eq. 11 filter) on a workpiece as wide as the 57 mm wheel; 260 mm is the paper's block.
 REFERENCE = [("workpiece.width_mm", 57.0), ("workpiece.length_mm", 260.0)]
-LOCKSTEP_CASES = [("rigid", "the reference cut, rigid machine", []),
+LOCKSTEP_CASES = [("rigid", "the reference cut, rigid machine (both daemons on one CPU, "
+                   "the lockstep default)", [], {}),
                   ("machine_paper", "the same on examples/machine_paper.toml (two modes + "
-                   "residual, 30 N/um static)", [("machine.file", str(MACHINE))])]
+                   "residual, 30 N/um static)", [("machine.file", str(MACHINE))], {}),
+                  ("rigid_unpinned", "the rigid case with the daemons where the scheduler "
+                   "puts them (--placement none)", [], {"placement": ""})]
 SHORT = [("workpiece.length_mm", 16.0)]   # the short run that measures start and stop
 DAEMONS = ("grind-processd", "grind-dynamicsd")
 
@@ -133,7 +136,7 @@ def lockstep(build: Path, repeat: int, retries: int) -> list[dict]:
     sim.run(load_cfg([("workpiece.width_mm", 57.0), ("workpiece.length_mm", 16.0)]),
             progress=False)
     results = []
-    for name, what, extra in LOCKSTEP_CASES:
+    for name, what, extra, kw in LOCKSTEP_CASES:
         cfg = load_cfg(REFERENCE + extra)
         short = load_cfg(REFERENCE + extra + SHORT)
         dt = to_si(cfg)["dt_s"]
@@ -148,7 +151,8 @@ def lockstep(build: Path, repeat: int, retries: int) -> list[dict]:
             sims.append(time.perf_counter() - t)
             ref = res.records[:, :16]
             facts, n = attempts(f"lockstep cosim ({name})",
-                                lambda: cosim_run(cfg, build, mode="lockstep", timeout_s=900),
+                                lambda: cosim_run(cfg, build, mode="lockstep", timeout_s=900,
+                                                  **kw),
                                 retries)
             retried += n
             got = facts["records"]
@@ -163,7 +167,8 @@ def lockstep(build: Path, repeat: int, retries: int) -> list[dict]:
             # the same on a 16 mm workpiece: the difference of the two is the step rate
             # without the fixed cost of starting and stopping the daemons
             fs, n = attempts(f"short lockstep cosim ({name})",
-                             lambda: cosim_run(short, build, mode="lockstep", timeout_s=300),
+                             lambda: cosim_run(short, build, mode="lockstep", timeout_s=300,
+                                               **kw),
                              retries)
             retried += n
             shorts.append((int(fs["records"].shape[0]), float(fs["report"]["wall_s"])))
@@ -204,6 +209,13 @@ def print_lockstep(res: list[dict]) -> None:
         ["cosim: steps/s without start/stop", *[f_(r["cosim"]["marginal_steps_per_s"], ".0f")
                                                 for r in res]],
         ["cosim: start + stop s", *[f_(r["cosim"]["fixed_s"], ".2f") for r in res]],
+        ["offline sim: us/step", *[f_(1e6 / r["offline"]["steps_per_s"], ".1f") for r in res]],
+        ["cosim: us/step (no start/stop)",
+         *[f_(1e6 / r["cosim"]["marginal_steps_per_s"] if r["cosim"]["marginal_steps_per_s"]
+              else None, ".1f") for r in res]],
+        ["  exchange (round trip, msgs, log)",
+         *[f_(1e6 / r["cosim"]["marginal_steps_per_s"] - 1e6 / r["offline"]["steps_per_s"]
+              if r["cosim"]["marginal_steps_per_s"] else None, ".1f") for r in res]],
         ["cosim wall / sim wall", *[f_(r["ratio_cosim_over_sim_wall"], ".2f") for r in res]],
         ["cosim simulated s per wall s", *[f_(r["sim_s"] / r["cosim"]["wall_s"], ".3f")
                                         for r in res]],

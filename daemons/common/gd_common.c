@@ -150,6 +150,8 @@ int gd_write_status_json(const char* path, const char* name, int state, int64_t 
           (long long)k->deadline_misses, (long long)k->late, (long long)k->lost,
           (long long)k->process_warnings);
   json_string(f, message);
+  fprintf(f, ",\n  \"wait_s\": %.6f,\n  \"waits\": %lld,\n  \"spin_hits\": %lld", k->wait_s,
+          (long long)k->waits, (long long)k->spin_hits);
   if (k->can)
     fprintf(f, ",\n  \"can\": {\"rx_frames\": %lld, \"ignored\": %lld, \"bad_frame\": %lld, "
                "\"bad_sequence\": %lld, \"sets_dropped\": %lld, \"bad_payload\": %lld, "

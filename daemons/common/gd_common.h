@@ -86,6 +86,11 @@ typedef struct gd_counters {
   int64_t log_events, log_written, log_failed, log_waits, log_wait_max_ns;
   int64_t log_channel[GD_CHANNELS];
   char log_error[160];
+  /* Where a daemon's time goes (docs/cosim.md, "Lockstep speed"): seconds spent waiting
+   * in gd_transport_wait (blocked or spinning), waits that ended with a message caught
+   * while spinning (--spin-us), and waits in all. */
+  double wait_s;
+  int64_t waits, spin_hits;
 } gd_counters;
 
 /* Writes the status as JSON to path (atomically: path.tmp then rename); extra is a JSON
@@ -129,6 +134,9 @@ void gd_hist_json(const gd_hist* h, const char* key, char* buf, size_t bufsz);
  * periods; then a safe stop.  The gaps between fresh messages are counted in a histogram
  * (the statistics the default is chosen from). */
 #define GD_HOLD_MS_DEFAULT 45.0
+/* Lockstep: how long gd_transport_wait polls for the peer's answer before it sleeps
+ * (--spin-us; docs/cosim.md, "Lockstep speed"). */
+#define GD_SPIN_US_DEFAULT 0.0
 typedef struct gd_hold {
   double hold_s;        /* the limit in time (H periods when by_periods) */
   int by_periods;       /* --hold-periods given: the limit counts periods */

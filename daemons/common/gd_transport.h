@@ -51,6 +51,7 @@ typedef struct gd_transport {
   int interrupted;              /* a SIGINT or SIGTERM arrived */
   gd_counters* k;               /* rx_bad_decode is counted here */
   gd_handlers h;
+  double spin_s;                /* gd_transport_wait polls this long before it blocks */
 } gd_transport;
 
 /* LCM at url, and the CAN bus of spec (a --transport value; NULL or "lcm": none); 0, or

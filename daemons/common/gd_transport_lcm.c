@@ -11,6 +11,7 @@
  * reassembly, which a single crafted datagram crashes, never sees one.
  */
 #define _POSIX_C_SOURCE 200809L
+#include <sched.h>
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -196,7 +197,22 @@ static int poll_once(gd_transport* t, double timeout_s, int max) {
 }
 
 int gd_transport_wait(gd_transport* t, double timeout_s) {
-  int n = poll_once(t, timeout_s, GD_TRANSPORT_BATCH);
+  double t0 = gd_mono_s();
+  int n = 0;
+  t->k->waits++;
+  if (t->spin_s > 0 && timeout_s > 0) {
+    /* lockstep's answer usually comes within tens of microseconds: poll for it a short
+     * while before sleeping (a sleep and its wake-up cost more than the wait), yielding
+     * the core to the peer if it shares it */
+    double spin = t->spin_s < timeout_s ? t->spin_s : timeout_s;
+    while ((n = poll_once(t, 0, GD_TRANSPORT_BATCH)) == 0 && gd_mono_s() - t0 < spin)
+      sched_yield();
+    if (n > 0) t->k->spin_hits++;
+    if (n == 0) n = poll_once(t, timeout_s - (gd_mono_s() - t0), GD_TRANSPORT_BATCH);
+  } else {
+    n = poll_once(t, timeout_s, GD_TRANSPORT_BATCH);
+  }
+  t->k->wait_s += gd_mono_s() - t0;
   return n < 0 ? -1 : n > 0;
 }
 

@@ -38,6 +38,7 @@ typedef struct options {
   double cnc_wait_s, cnc_timeout_ms;
   const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
   double hold_ms;               /* --hold-ms (real time; unused when --hold-periods given) */
+  double spin_us;               /* --spin-us (lockstep): poll before sleeping */
 } options;
 
 struct dynd;

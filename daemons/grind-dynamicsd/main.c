@@ -43,6 +43,8 @@ static void usage(FILE* f) {
           "      --hold-ms MS         real time: hold the last force for at most MS ms without\n"
           "                           a fresh one, then a safe stop (default %g; docs/cosim.md)\n"
           "  -H, --hold-periods H     real time: the hold limit in periods instead of --hold-ms\n"
+          "      --spin-us N          lockstep: poll for the answer N us before sleeping\n"
+          "                           (default %g; 0: sleep at once; docs/cosim.md)\n"
           "  -A, --await-resume-s S   real time: after a safe stop for a lost process daemon,\n"
           "                           keep the wheel retracted and wait up to S s for a\n"
           "                           restarted one (--resume); 0 (default): exit 3\n"
@@ -58,13 +60,13 @@ static void usage(FILE* f) {
           "                           (quick stop, retract, safe stop) (default 500)\n"
           "      --cnc-log FILE       the drives' demand at the end of every period (CSV):\n"
           "                           the motion, for an offline run of it (./grind sim --motion)\n"
-          "  -h, --help\n", GD_HOLD_MS_DEFAULT);
+          "  -h, --help\n", GD_HOLD_MS_DEFAULT, GD_SPIN_US_DEFAULT);
 }
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
   *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, 10, 50, 5, 10, 1000, 0, -1,
-                 NULL, NULL, NULL, {0, 0, 0}, 60, 500, "lcm", GD_HOLD_MS_DEFAULT};
+                 NULL, NULL, NULL, {0, 0, 0}, 60, 500, "lcm", GD_HOLD_MS_DEFAULT, GD_SPIN_US_DEFAULT};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},        {"lcm-url", required_argument, 0, 'u'},
       {"record", required_argument, 0, 'o'},        {"status-out", required_argument, 0, 'S'},
@@ -76,6 +78,7 @@ static int parse_options(int argc, char** argv, options* o) {
       {"cnc-home-mm", required_argument, 0, 1001}, {"cnc-wait-s", required_argument, 0, 1002},
       {"cnc-timeout-ms", required_argument, 0, 1003}, {"cnc-log", required_argument, 0, 1004},
       {"hold-ms", required_argument, 0, 1005},
+      {"spin-us", required_argument, 0, 1006},
       {"transport", required_argument, 0, 'X'},  {"log", required_argument, 0, 'L'},
       {0, 0, 0, 0}};
   int c;
@@ -99,6 +102,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 1003: o->cnc_timeout_ms = atof(optarg); break;
       case 1004: o->cnc_log = optarg; break;
       case 1005: o->hold_ms = atof(optarg); break;
+      case 1006: o->spin_us = atof(optarg); break;
       case 'X': o->transport = optarg; break;
       case 'L': o->log = optarg; break;
       case 'h': usage(stdout); return 1;
@@ -109,7 +113,8 @@ static int parse_options(int argc, char** argv, options* o) {
       !(o->peer_timeout_s > 0) || !(o->wait_peer_s >= 0) ||
       (strcmp(o->mode, "realtime") != 0 && strcmp(o->mode, "lockstep") != 0) ||
       !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < -1 ||
-      !(o->hold_ms >= 0 && o->hold_ms <= 1e6) || !(o->await_s >= 0)) {
+      !(o->hold_ms >= 0 && o->hold_ms <= 1e6) || !(o->await_s >= 0) ||
+      !(o->spin_us >= 0 && o->spin_us <= 1e5)) {
     usage(stderr);
     return 2;
   }
@@ -295,6 +300,7 @@ int main(int argc, char** argv) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }
+  if (!d.rt) d.t.spin_s = 1e-6 * d.opt.spin_us;
   d.status_period = 1.0 / d.opt.status_hz;
   d.next_status = gd_mono_s();
   d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_READY;

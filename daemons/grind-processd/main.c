@@ -39,18 +39,20 @@ static void usage(FILE* f) {
           "                          without a fresh one, then a safe stop (default %g;\n"
           "                          docs/cosim.md)\n"
           "  -H, --hold-periods H    real time: the hold limit in periods instead of --hold-ms\n"
+          "      --spin-us N         lockstep: poll for the next axis state N us before\n"
+          "                          sleeping (default %g; 0: sleep at once; docs/cosim.md)\n"
           "  -k, --checkpoint-dir DIR  surface checkpoint at each segment start (and every\n"
           "                          checkpoint.every_steps steps), DIR/stroke-NNNN.ckpt\n"
           "  -K, --keep-checkpoints N  keep the newest N (default 2; 0 keeps all)\n"
           "  -R, --resume            load the newest checkpoint in --checkpoint-dir and go on\n"
           "                          from its step (the dynamics daemon rolls back to it)\n"
-          "  -h, --help\n", GD_HOLD_MS_DEFAULT);
+          "  -h, --help\n", GD_HOLD_MS_DEFAULT, GD_SPIN_US_DEFAULT);
 }
 
 /* 0, 1 for --help, 2 for a bad option (usage printed). */
 static int parse_options(int argc, char** argv, options* o) {
   *o = (options){NULL, GD_DEFAULT_URL, NULL, NULL, "lockstep", NULL, NULL, 10, 1000, -1, 2, 0,
-                 "lcm", GD_HOLD_MS_DEFAULT};
+                 "lcm", GD_HOLD_MS_DEFAULT, GD_SPIN_US_DEFAULT};
   static const struct option opts[] = {
       {"config", required_argument, 0, 'c'},      {"lcm-url", required_argument, 0, 'u'},
       {"surface-out", required_argument, 0, 's'}, {"status-out", required_argument, 0, 'S'},
@@ -60,6 +62,7 @@ static int parse_options(int argc, char** argv, options* o) {
       {"keep-checkpoints", required_argument, 0, 'K'}, {"resume", no_argument, 0, 'R'},
       {"transport", required_argument, 0, 'X'}, {"log", required_argument, 0, 'L'},
       {"hold-ms", required_argument, 0, 1005},
+      {"spin-us", required_argument, 0, 1006},
       {0, 0, 0, 0}};
   int c;
   while ((c = getopt_long(argc, argv, "c:u:s:S:r:m:p:H:k:K:RX:L:h", opts, NULL)) != -1) {
@@ -78,6 +81,7 @@ static int parse_options(int argc, char** argv, options* o) {
       case 'X': o->transport = optarg; break;
       case 'L': o->log = optarg; break;
       case 1005: o->hold_ms = atof(optarg); break;
+      case 1006: o->spin_us = atof(optarg); break;
       case 'h': usage(stdout); return 1;
       default: usage(stderr); return 2;
     }
@@ -86,6 +90,7 @@ static int parse_options(int argc, char** argv, options* o) {
       (strcmp(o->mode, "realtime") != 0 && strcmp(o->mode, "lockstep") != 0) ||
       !(o->period_us >= 10 && o->period_us <= 1e6) || o->hold_max < -1 ||
       !(o->hold_ms >= 0 && o->hold_ms <= 1e6) || o->keep < 0 ||
+      !(o->spin_us >= 0 && o->spin_us <= 1e5) ||
       (o->resume && !o->ckpt_dir)) {
     if (o->resume && !o->ckpt_dir) fprintf(stderr, NAME ": error: --resume needs --checkpoint-dir\n");
     usage(stderr);
@@ -247,6 +252,7 @@ int main(int argc, char** argv) {
     fprintf(stderr, NAME ": error: %s\n", err);
     return 3;
   }
+  if (!d.rt) d.t.spin_s = 1e-6 * d.opt.spin_us;
   d.state_code = GRINDMSG_DAEMON_STATUS_T_STATE_READY;
   gd_notify("READY=1");
   static gd_rt rt;

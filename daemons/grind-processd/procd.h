@@ -31,6 +31,7 @@ typedef struct options {
   int hold_max, keep, resume;
   const char* transport;        /* --transport: lcm, or can:URL (the per-step messages) */
   double hold_ms;               /* --hold-ms (real time; unused when --hold-periods given) */
+  double spin_us;               /* --spin-us (lockstep): poll before sleeping */
 } options;
 
 /* Surface checkpoints (--checkpoint-dir): DIR/stroke-NNNN.ckpt, NNNN the segment's index

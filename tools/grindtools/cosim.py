@@ -377,6 +377,47 @@ def _can_fuzz(url: str, count: int, seed: int, stop_at: float) -> dict[str, int]
     return sent
 
 
+def _idlest(cpus: list[int], window_s: float = 0.05) -> int:
+    """The CPU of cpus that was idle longest over window_s (/proc/stat), the last on a tie
+    or when it cannot be read."""
+    def idle() -> dict[int, int]:
+        out = {}
+        try:
+            with open("/proc/stat") as f:
+                for line in f:
+                    if line.startswith("cpu") and line[3].isdigit():
+                        v = line.split()
+                        out[int(v[0][3:])] = int(v[4]) + int(v[5])
+        except (OSError, ValueError, IndexError):
+            pass
+        return out
+    a = idle()
+    time.sleep(window_s)
+    b = idle()
+    return max(reversed(cpus), key=lambda c: b.get(c, 0) - a.get(c, 0))
+
+
+def _place(procs: dict, placement: str) -> dict:
+    """Pins the daemons to CPUs (sched_setaffinity): "same" both on one CPU (lockstep
+    alternates, so they never need two; their round trip stays on one core), "split" each
+    on its own; "" leaves them to the scheduler.  Returns the CPUs each may use."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if placement == "same":
+        one = _idlest(cpus)
+        want = {n: {one} for n in procs}
+    elif placement == "split" and len(cpus) >= 2:
+        want = {"grind-processd": {cpus[-1]}, "grind-dynamicsd": {cpus[-2]}}
+    else:
+        want = {}
+    for n, c in want.items():
+        try:
+            os.sched_setaffinity(procs[n].pid, c)
+        except OSError:
+            pass
+    return {n: sorted(os.sched_getaffinity(p.pid)) if p.poll() is None else None
+            for n, p in procs.items()}
+
+
 class _Tee:
     """A daemon's stdout and stderr (one pipe) copied line by line into a text file in
     work by a thread, its last lines kept in memory: what the daemon said reaches the
@@ -425,7 +466,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
            restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
            checkpoints: bool = True, restart_after: str = "", transport: str = "lcm",
            can_fuzz: int = 0, hostile: int = 0, log_fail: str = "",
-           hold_ms: float | None = None) -> int:
+           hold_ms: float | None = None, spin_us: float | None = None,
+           placement: str = "") -> int:
     """Runs in the namespace: process daemon, dynamics daemon, each with its own LCM event
     log (--log: DAEMON.lcmlog in work, a restarted process daemon's processd-1.lcmlog);
     writes run.json (with "logs": the files, per daemon, in the order written).
@@ -450,7 +492,8 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
     hold = (["--hold-periods", str(hold_periods)] if hold_periods is not None and hold_periods >= 0
             else ["--hold-ms", repr(hold_ms)] if hold_ms is not None and hold_ms >= 0 else [])
     rt = (["--mode", "realtime", "--period-us", str(period_us), *hold]
-          if mode == "realtime" else [])
+          if mode == "realtime" else
+          ["--spin-us", repr(float(spin_us))] if spin_us is not None and spin_us >= 0 else [])
     logs: dict[str, list[str]] = {"grind-processd": [], "grind-dynamicsd": []}
 
     def log_arg(name: str) -> list[str]:
@@ -493,6 +536,7 @@ def inside(work: Path, build: Path, timeout_s: float, fuzz: int, mode: str = "lo
                else []), *log_arg("grind-dynamicsd")], stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, env=env)
         tees["grind-dynamicsd"] = _Tee(procs["grind-dynamicsd"], work / "dynamicsd.txt")
+        report["placement"] = _place(procs, placement)
         if hostile:
             running = lambda: all(p.poll() is None for p in procs.values())
             ready = _wait_for_statuses(build, {"grind-processd", "grind-dynamicsd"},
@@ -590,7 +634,8 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
         restart_delay_s: float = 0.3, stall: tuple[float, float] | None = None,
         checkpoints: bool = True, conf_text: str | None = None, restart_after: str = "",
         transport: str = "lcm", can_fuzz: int = 0, hostile: int = 0,
-        log_fail: str = "") -> dict:
+        log_fail: str = "", spin_us: float | None = None,
+        placement: str | None = None) -> dict:
     """Runs the co-simulation of cfg with its files in work; returns the run's facts:
     records (rows of native.REC_COLS), heights, daemon statuses, the run report.  With
     kill (a daemon's name) that daemon is SIGKILLed after kill_after_s and the facts are
@@ -629,7 +674,10 @@ def run(cfg: cfgmod.Config, work: Path, build: Path | None = None, timeout_s: fl
             *(["--stall", str(stall[0]), str(stall[1])] if stall else []),
             *([] if checkpoints else ["--no-checkpoints"]),
             "--transport", transport, "--can-fuzz", str(int(can_fuzz)),
-            "--hostile", str(int(hostile)), "--log-fail", log_fail]
+            "--hostile", str(int(hostile)), "--log-fail", log_fail,
+            "--spin-us", repr(-1.0 if spin_us is None else float(spin_us)),
+            "--placement", (("same" if mode == "lockstep" else "") if placement is None
+                            else placement)]
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "tools") + (":" + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
@@ -883,6 +931,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "stalls: docs/cosim.md)")
     p.add_argument("--hold-periods", type=int, default=None, metavar="H",
                    help="real time: the hold limit in periods instead of --hold-ms")
+    p.add_argument("--placement", choices=("same", "split", "none"), default=None,
+                   help="the daemons' CPUs: same (both on the idlest one: the lockstep "
+                        "default, they alternate and their round trip stays on one core), "
+                        "split (one each), none (the scheduler's: the real-time default)")
     p.add_argument("--transport", choices=TRANSPORTS, default="lcm",
                    help="how the per-step messages travel: lcm (default) or can (CAN frames "
                         "on a grind-canbus in the namespace, docs/cantransport.md; the bus "
@@ -927,6 +979,8 @@ def cmd_cosim(args: argparse.Namespace) -> int:
         facts = run(cfg, work, timeout_s=args.timeout_s, mode=args.mode,
                     period_us=args.period_us, hold_periods=args.hold_periods,
                     hold_ms=args.hold_ms,
+                    placement=(None if args.placement is None else
+                               "" if args.placement == "none" else args.placement),
                     checkpoints=not args.no_checkpoints, transport=args.transport)
         res = result_of(cfg, facts)
         summ = outputs.summary(res)
@@ -1031,6 +1085,8 @@ def _main(argv: list[str]) -> int:
     ap.add_argument("--kill-after-s", type=float, default=0.0)
     ap.add_argument("--hold-periods", type=int, default=-1)
     ap.add_argument("--hold-ms", type=float, default=-1.0)
+    ap.add_argument("--spin-us", type=float, default=-1.0)
+    ap.add_argument("--placement", default="")
     ap.add_argument("--restart-in-stroke", type=int, default=-1)
     ap.add_argument("--restart-delay-s", type=float, default=0.3)
     ap.add_argument("--restart-after", default="")
@@ -1048,7 +1104,8 @@ def _inside(a) -> int:
     return inside(a.inside, a.build, a.timeout_s, a.fuzz, a.mode, a.period_us, a.kill,
                   a.kill_after_s, a.hold_periods, a.restart_in_stroke, a.restart_delay_s,
                   tuple(a.stall) if a.stall else None, not a.no_checkpoints, a.restart_after,
-                  a.transport, a.can_fuzz, a.hostile, a.log_fail, a.hold_ms)
+                  a.transport, a.can_fuzz, a.hostile, a.log_fail, a.hold_ms,
+                  None if a.spin_us < 0 else a.spin_us, a.placement)
 
 
 if __name__ == "__main__":
