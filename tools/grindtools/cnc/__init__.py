@@ -15,8 +15,24 @@ co-simulation front end can): it returns the summary written to cnc.json.
 """
 
 from .errors import CncError, CncFault, ProgrammeError
-from .master import EDS, Master, fault_reset
-from .run import dry_run, run
 
 __all__ = ["run", "dry_run", "fault_reset", "Master", "CncError", "CncFault",
            "ProgrammeError", "EDS"]
+
+_LAZY = {"run": "run", "dry_run": "run", "fault_reset": "master", "Master": "master",
+         "EDS": "master"}
+
+
+def __getattr__(name: str):
+    """The master and the run (canopen, python-can, ruckig) load when first used, not
+    when ./grind registers its subcommands: a ./grind sim does not pay for them."""
+    if name in _LAZY:
+        import importlib
+        mod = importlib.import_module(f".{_LAZY[name]}", __name__)
+        # bound here, after the import (which binds the submodule run.py to the name
+        # "run"): the function wins, as with the eager "from .run import run"
+        for k, m in _LAZY.items():
+            if m == _LAZY[name]:
+                globals()[k] = getattr(mod, k)
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
