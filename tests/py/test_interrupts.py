@@ -34,9 +34,18 @@ def ours(tag: str) -> list[str]:
     return out
 
 
+def sigint_default() -> None:
+    """In the child before exec: SIGINT as a terminal's Ctrl-C finds it.  A job started
+    in the background of a shell without job control (nohup ... &) inherits SIGINT
+    ignored, and Python then installs no KeyboardInterrupt for it."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "grindtools", *args], env=cosim_env(),
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_default)
 
 
 def wait_for_daemons(tag: str, p: subprocess.Popen, timeout: float = 30) -> None:

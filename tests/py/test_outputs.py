@@ -102,7 +102,8 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "sim", "--out", str(out),
                           "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210",
                           "--quiet"], env={"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"},
-                         stderr=subprocess.PIPE, text=True, cwd=ROOT)
+                         stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(2.0)                      # in the simulation (a full pass takes longer)
     assert p.poll() is None
     p.send_signal(getattr(signal, sig))
