@@ -100,11 +100,11 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     assert grind_cli("sim", "--out", str(out), *SHORT).returncode == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "sim", "--out", str(out),
-                          "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210",
+                          "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210", "--passes", "6",
                           "--quiet"], env={"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"},
                          stderr=subprocess.PIPE, text=True, cwd=ROOT,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(2.0)                      # in the simulation (a full pass takes longer)
+    time.sleep(2.0)                      # in the simulation (six passes take longer)
     assert p.poll() is None
     p.send_signal(getattr(signal, sig))
     _, err = p.communicate(timeout=60)
