@@ -218,3 +218,38 @@ def test_the_csv_writer_names_the_file_it_cannot_write(tmp_path):
     with pytest.raises(OSError) as e:
         native.write_csv(tmp_path / "missing" / "x.csv", "a\n", np.zeros((3, 1)))
     assert "missing/x.csv" in str(e.value) and "No such file" in str(e.value)
+
+
+def test_no_pictures_writes_every_other_file(tmp_path):
+    out = tmp_path / "r"
+    r = grind_cli("sim", "--out", str(out), *SHORT, "--no-pictures")
+    assert r.returncode == 0, r.stderr
+    names = {p.name for p in out.iterdir()}
+    assert not {n for n in names if n.endswith(".png")}, names
+    assert {"forces.csv", "summary.json", "surface.gsf", "surface.x3p"} <= names, names
+
+
+def test_the_picture_process_draws_every_picture_and_says_when_it_cannot(tmp_path):
+    # plots.Painter: the pictures drawn in a forked process equal, pixel for pixel, the
+    # same pictures drawn in this one; a file it cannot write is an OSError here, naming
+    # the file, and the process is gone afterwards
+    import numpy as np
+    from matplotlib.image import imread
+    from grindtools import plots
+    h = np.zeros((20, 3000))
+    h[5:15, :] = -1e-5 * (1 + 0.1 * np.sin(np.arange(3000) / 50.0))
+    prep = plots.prepare_surface(h, 1e-3, 1e-5, "test")
+    with plots.Painter() as p:
+        assert p.pid > 0
+        p.submit(tmp_path / "forked.png", prep)
+        p.finish()
+    plots.draw(tmp_path / "here.png", prep)
+    assert np.array_equal(imread(tmp_path / "forked.png"), imread(tmp_path / "here.png"))
+    with plots.Painter() as p:
+        pid = p.pid
+        p.submit(tmp_path / "missing" / "x.png", prep)
+        with pytest.raises(OSError) as e:
+            p.finish()
+    assert "missing/x.png" in str(e.value)
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
