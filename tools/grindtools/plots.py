@@ -197,7 +197,7 @@ def draw(path: Path, p: dict) -> None:
         ax.grid(alpha=0.3)
     else:
         raise ValueError(f"unknown picture {kind!r}")
-    fig.savefig(path)
+    fig.savefig(path, pil_kwargs={"compress_level": 1})   # zlib level 1: a third of level 6's time
 
 
 # ---- in the caller's process ------------------------------------------------------------
@@ -273,6 +273,25 @@ class Painter:
         os.close(r1)
         os.close(w2)
         self.pid, self._to, self._from = pid, w1, r2
+        # the jobs go down the pipe from a thread: a picture's data is larger than the
+        # pipe holds, and the caller must not wait for the child to take it
+        import queue
+        import threading
+        self._q: queue.Queue = queue.Queue()
+        self._send_error: list[BaseException] = []
+        self._sender = threading.Thread(target=self._send_all, name="painter", daemon=True)
+        self._sender.start()
+
+    def _send_all(self) -> None:
+        while True:
+            msg = self._q.get()
+            if msg is None:
+                return
+            try:
+                _send(self._to, msg)
+            except OSError as e:   # the child is gone: finish() says so
+                self._send_error.append(e)
+                return
 
     @classmethod
     def here(cls) -> "Painter":
@@ -285,7 +304,7 @@ class Painter:
         if not self.pid:
             draw(path, prepared)
             return
-        _send(self._to, ("draw", str(path), prepared))
+        self._q.put(("draw", str(path), prepared))
         self._jobs += 1
 
     def finish(self) -> None:
@@ -293,7 +312,8 @@ class Painter:
         if not self.pid:
             return
         try:
-            _send(self._to, ("done",))
+            self._q.put(("done",))
+            self._q.put(None)
             errors = []
             for _ in range(self._jobs):
                 ok, msg = _recv(self._from)
@@ -312,9 +332,11 @@ class Painter:
                 os.kill(self.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+            self._q.put(None)
             self._reap()
 
     def _reap(self) -> None:
+        self._sender.join(5)
         for fd in (self._to, self._from):
             try:
                 os.close(fd)
@@ -343,8 +365,21 @@ def _child(rfd: int, wfd: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent handles Ctrl-C, then kills us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGHUP, signal.SIG_DFL)
-    _figure((1, 1))                                   # imports matplotlib and its Agg backend
-    import matplotlib.colors  # noqa: F401
+    import gc
+    gc.disable()          # a short-lived drawer: matplotlib's many small objects, no cycles to
+    import io             # collect before it exits
+    # while the parent simulates: import matplotlib and draw a small figure with the
+    # pictures' furniture (text, ticks, an image, a colour bar), so that the fonts and the
+    # caches are loaded before the first real picture
+    fig = _figure((2, 1.5))
+    ax = fig.add_axes((0.2, 0.2, 0.6, 0.6))
+    im = ax.imshow(np.zeros((2, 2)), aspect="auto", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="um")
+    ax.plot([0, 1], [0, 1])
+    ax.set_title("warm-up")
+    ax.set_xlabel("Y (mm)")
+    from matplotlib.colors import LightSource  # noqa: F401
+    fig.savefig(io.BytesIO(), format="png")
     while True:
         msg = _recv(rfd)
         if msg[0] == "done":
