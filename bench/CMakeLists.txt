@@ -1,7 +1,10 @@
 # Benchmarks that print figures (see README.md).  grind-bench-process times the process
 # core's step on the paper's reference grid.  Linked statically so that the binary can be
 # copied and run anywhere; the step's code is the same as in the shared library.
-add_executable(grind-bench-process bench_process.c)
+# probe_cut.c, the compute probe of the bare cut, is built with the library's own flags
+# (GRIND_OPT_FLAGS: -fopenmp-simd, -march=native), so that it vectorises as the cut does.
+add_executable(grind-bench-process bench_process.c probe_cut.c)
+set_source_files_properties(probe_cut.c PROPERTIES COMPILE_OPTIONS "${GRIND_OPT_FLAGS}")
 target_link_libraries(grind-bench-process PRIVATE grind::grind_static)
 target_compile_definitions(grind-bench-process PRIVATE _DEFAULT_SOURCE
   GRIND_BENCH_BUILD="${CMAKE_BUILD_TYPE} build, ${CMAKE_C_COMPILER_ID} ${CMAKE_C_COMPILER_VERSION}, GRIND_NATIVE=${GRIND_NATIVE}")

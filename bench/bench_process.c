@@ -23,6 +23,7 @@
 
 #include "grind/grind.h"
 #include "bench_util.h"
+#include "probe_cut.h"
 
 #ifndef GRIND_BENCH_BUILD
 #define GRIND_BENCH_BUILD "unknown build"
@@ -43,6 +44,7 @@ typedef struct bench_result {
   int64_t steps;             /* steps of all passes */
   double engaged, visited;   /* segments shortened / swept by every cut loop, all passes */
   double fn_mid;             /* Fn at the middle of the first pass (sanity) */
+  double removed_m3;         /* volume removed by all passes (s->removed_m3, last run) */
   double zbuffer_bytes, state_bytes;
   long maxrss_kb;            /* process peak RSS after this configuration */
   int64_t warnings;
@@ -150,6 +152,7 @@ static int run_case(const bench_case* bc, int repeat, int passes, double* pass_m
     }
     r->engaged = engaged;
     r->visited = (double)s->cells_swept; /* every sweep: cuts and measuring passes */
+    r->removed_m3 = s->removed_m3;
   }
   /* Fn at mid-pass of the first pass, stepped once more on a fresh state (untimed). */
   grind_state_reset(&m, s);
@@ -250,6 +253,30 @@ int main(int argc, char** argv) {
     for (int i = 0; i < passes; i++) printf(" %.1f", pass_ms[i]);
     printf("\n");
   }
+
+  /* The compute probe (probe_cut.c): the bare cut of the same pass, same flags, same run. */
+  grind_config pc;
+  grind_config_default(&pc);
+  grind_model pm;
+  char perr[256] = "";
+  probe_result pr;
+  if (grind_model_make(&pc, &pm, perr, sizeof perr) != GRIND_OK ||
+      probe_cut_run(pm.nx, pm.ny, pm.wheel_cols, pc.dx_m, pc.dy_m, pm.radius_m, 1e-5, repeat,
+                    &pr)) {
+    fprintf(stderr, "probe: %s\n", perr[0] ? perr : "out of memory");
+    return 1;
+  }
+  const double probe_rate = pr.cells / pr.seconds;
+  const double rigid_rate = res[0].visited / res[0].best_s;
+  const double contact_x = (res[2].best_s / res[2].sim_s) / (res[0].best_s / res[0].sim_s);
+  printf("probe (bench/probe_cut.c, the bare cut of the pass, best of %d): %.4f s, "
+         "%.3g cell updates/s (%.4g cells, %.4g engaged; removed %.4g mm^3, rigid %.4g)\n",
+         repeat, pr.seconds, probe_rate, pr.cells, pr.engaged, pr.volume_m3 * 1e9,
+         res[0].removed_m3 * 1e9);
+  printf("ratios: contact 200 N/um / rigid %.3f (target <= 1.3: %s); rigid / probe %.3f "
+         "(cells swept per wall s; target >= 0.5: %s)\n",
+         contact_x, contact_x <= 1.3 ? "met" : "not met", rigid_rate / probe_rate,
+         rigid_rate / probe_rate >= 0.5 ? "met" : "not met");
   const double goal = res[0].sim_s / res[0].best_s;
   printf("goal: rigid reference >= 10 simulated s per wall s on one core: %.2f -> %s\n", goal,
          goal >= 10 ? "MET" : "NOT MET");

@@ -41,6 +41,8 @@ set(GRIND_OPT_FLAGS -fopenmp-simd)
 if(GRIND_NATIVE)
   list(APPEND GRIND_OPT_FLAGS -march=native)
 endif()
+# The benchmarks' compute probe (bench/probe_cut.c) is built with the same flags.
+set(GRIND_OPT_FLAGS ${GRIND_OPT_FLAGS} PARENT_SCOPE)
 
 find_library(MATH_LIBRARY m REQUIRED)
 
