@@ -34,6 +34,12 @@ int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose*
  * lift_m, filling s->strip_* for columns [ix0, ix1). */
 void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,
                       float lift_m, int write);
+/* The same cut as grind_engage_cut(..., 1), keeping the heights it overwrites in
+ * s->cut_undo, so that grind_engage_undo can put them back (a speculative cut). */
+void grind_engage_cut_saving(const grind_model* m, grind_state* s, const grind_footprint* fp,
+                             float lift_m);
+/* Restores the footprint's heights from the last grind_engage_cut_saving on fp. */
+void grind_engage_undo(const grind_model* m, grind_state* s, const grind_footprint* fp);
 
 /* force.c */
 /* Forces of the step from s->strip_* (eqs. 1-5 per strip, eq. 7 projection) with the

@@ -168,8 +168,9 @@ grind_state* grind_state_make(const grind_model* m, char* err, size_t errsz) {
   s->strip_sin = malloc((size_t)m->nx * sizeof *s->strip_sin);
   s->strip_cos = malloc((size_t)m->nx * sizeof *s->strip_cos);
   s->strip_cells = malloc((size_t)m->nx * sizeof *s->strip_cells);
+  s->cut_undo = malloc(rows * (size_t)m->wheel_cols * sizeof *s->cut_undo);
   if (!s->z || !s->wheel_z || !s->w_sin || !s->w_cos || !s->strip_dv || !s->strip_sin ||
-      !s->strip_cos || !s->strip_cells)
+      !s->strip_cos || !s->strip_cells || !s->cut_undo)
     goto err;
   grind_state_reset(m, s);
   return s;
@@ -190,6 +191,7 @@ void grind_state_free(grind_state* s) {
   free(s->strip_sin);
   free(s->strip_cos);
   free(s->strip_cells);
+  free(s->cut_undo);
   free(s);
 }
 

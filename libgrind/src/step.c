@@ -28,26 +28,61 @@ static int pose_ok(const grind_pose* p) {
          isfinite(p->omega_rad_per_s) && p->omega_rad_per_s > 0;
 }
 
+/* The contact solve's measurements.  The cut sees the lift only as a float (the wheel
+ * heights are floats relative to the datum), so measurements at lifts with the same float
+ * value are the same measurement.  The first one is a speculative cut (the z-buffer is
+ * cut and its old heights kept in s->cut_undo): in a steady cut the solve ends at a lift
+ * with the same float value (the Newton corrections are far below the float spacing of
+ * the heights), and that cut is the step's cut, so the step sweeps the footprint once.
+ * A measurement at another float lift first takes the speculative cut back, then
+ * measures without cutting, as every measurement did before. */
+typedef struct contact_solve {
+  int spec;             /* the z-buffer holds the speculative cut at spec_lift */
+  float spec_lift;
+  double spec_fn, spec_dfn;
+  grind_output spec_out;
+} contact_solve;
+
 /* Measures the footprint with the wheel lifted by x: g(x) = x - c Fn(x) and g'(x). */
 static double measure(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                      double omega, double ec, double c, double x, double* gp) {
+                      double omega, double ec, double c, double x, double* gp,
+                      contact_solve* cs) {
   grind_output tmp;
-  double dfn;
-  grind_engage_cut(m, s, fp, (float)x, 0);
-  double f = grind_force_eval(m, s, fp, omega, ec, &tmp, &dfn);
+  double dfn, f;
+  const float xf = (float)x;
+  if (cs->spec && xf == cs->spec_lift) {
+    f = cs->spec_fn;
+    dfn = cs->spec_dfn;
+  } else if (!cs->spec && cs->spec_lift != cs->spec_lift) { /* the first: cut, keep */
+    grind_engage_cut_saving(m, s, fp, xf);
+    f = grind_force_eval(m, s, fp, omega, ec, &cs->spec_out, &dfn);
+    cs->spec = 1;
+    cs->spec_lift = xf;
+    cs->spec_fn = f;
+    cs->spec_dfn = dfn;
+  } else {
+    if (cs->spec) {
+      grind_engage_undo(m, s, fp);
+      cs->spec = 0;
+    }
+    grind_engage_cut(m, s, fp, xf, 0);
+    f = grind_force_eval(m, s, fp, omega, ec, &tmp, &dfn);
+  }
   *gp = 1 - c * dfn;
   return x - c * f;
 }
 
-/* Solves delta = c * Fn(delta) on the footprint (nothing is cut) and returns delta.
+/* Solves delta = c * Fn(delta) on the footprint and returns delta.  On return either the
+ * speculative cut is still in the z-buffer (cs->spec) or the footprint is as it was.
  * g(x) = x - c Fn(x) rises (Fn falls as the wheel lifts), g(0) <= 0, and from any x0 with
  * g(x0) < 0 the point x0 + c Fn(x0) has g >= 0: one measurement at the warm start x0 (the
  * previous step's lift) brackets the root, and Newton with bisection as a safeguard
  * finishes it, usually in one or two more measurements in a steady cut. */
 static double solve_contact(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                            double omega, double ec, double c, double x0) {
+                            double omega, double ec, double c, double x0,
+                            contact_solve* cs) {
   double gp, x = x0 > 0 ? x0 : 0;
-  double g = measure(m, s, fp, omega, ec, c, x, &gp);
+  double g = measure(m, s, fp, omega, ec, c, x, &gp, cs);
   double lo, hi;
   if (g < 0) {
     lo = x;
@@ -64,7 +99,7 @@ static double solve_contact(const grind_model* m, grind_state* s, const grind_fo
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi); /* keep inside the bracket */
     double step = fabs(next - x);
     x = next;
-    g = measure(m, s, fp, omega, ec, c, x, &gp);
+    g = measure(m, s, fp, omega, ec, c, x, &gp, cs);
     if (g < 0) lo = x; else hi = x;
     if (step <= 1e-13) return x;
   }
@@ -88,16 +123,27 @@ int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
    * if it does, measure again with every row (rare: the lift changes slowly). */
   double assumed = c > 0 ? fmax(0.0, s->prev_lift_m * (1 - 1e-3) - 1e-10) : 0.0;
   int engaged = grind_engage_prepare(m, s, p, assumed, &fp);
+  contact_solve cs;
+  cs.spec = 0;
+  cs.spec_lift = NAN; /* no speculative cut yet */
   if (engaged && c > 0) {
-    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, s->prev_lift_m);
+    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, s->prev_lift_m, &cs);
     if (fp.trimmed && lift < assumed) {
+      if (cs.spec) grind_engage_undo(m, s, &fp);
+      cs.spec = 0;
+      cs.spec_lift = NAN; /* the full footprint gets its own speculative cut */
       grind_engage_prepare(m, s, p, -1, &fp);
-      lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, lift);
+      lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, lift, &cs);
     }
   }
   if (engaged) {
-    grind_engage_cut(m, s, &fp, (float)lift, 1);
-    grind_force_eval(m, s, &fp, p->omega_rad_per_s, ec, &s->raw, NULL);
+    if (cs.spec && (float)lift == cs.spec_lift) {
+      s->raw = cs.spec_out; /* the speculative cut was the step's cut */
+    } else {
+      if (cs.spec) grind_engage_undo(m, s, &fp);
+      grind_engage_cut(m, s, &fp, (float)lift, 1);
+      grind_force_eval(m, s, &fp, p->omega_rad_per_s, ec, &s->raw, NULL);
+    }
     s->raw.contact_deflection_m = lift;
     s->removed_m3 += s->raw.mrr_m3_per_s * m->cfg.dt_s;
   }

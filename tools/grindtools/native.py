@@ -94,6 +94,7 @@ class State(C.Structure):
         ("cells_swept", C.c_int64),
         ("removed_m3", C.c_double),
         ("warnings", C.c_int64 * WARN_COUNT),
+        ("cut_undo", C.c_void_p),
     ]
 
 

@@ -213,6 +213,10 @@ typedef struct grind_state {
   int64_t cells_swept;    /* segments visited by the cut and measuring loops (benchmarks) */
   double removed_m3;      /* volume removed since make or reset */
   int64_t warnings[GRIND_WARN_COUNT];
+
+  /* Scratch of the contact solve: the heights its speculative cut overwrote, column by
+   * column ([max_rows x wheel_cols]), so that the cut can be taken back (step.c). */
+  float* cut_undo;
 } grind_state;
 
 /* Allocates a state for m with a flat z-buffer at height 0.  NULL (and a message in err)
