@@ -46,72 +46,88 @@ static inline void probe_column(float* restrict col, const float* restrict wz,
   acc[3] = cells;
 }
 
-int probe_cut_run(int nx, int ny, int wheel_cols, double dx, double dy, double R, double a,
-                  int repeat, probe_result* r) {
-  memset(r, 0, sizeof *r);
-  const int behind = 3;
-  const int ahead = (int)ceil(sqrt(a * (2 * R - a)) / dy) + 1;
-  const int rows = behind + ahead; /* window rows: offsets -behind .. ahead-1 */
-  float* z = malloc((size_t)nx * (size_t)ny * sizeof *z);
-  float* wz = malloc((size_t)(rows + 1) * sizeof *wz);
-  float* ws = malloc((size_t)(rows + 1) * sizeof *ws);
-  float* wc = malloc((size_t)(rows + 1) * sizeof *wc);
-  if (!z || !wz || !ws || !wc) {
-    free(z);
-    free(wz);
-    free(ws);
-    free(wc);
-    return -1;
+struct probe_cut {
+  int nx, ny, cols, behind, ahead, rows;
+  double dx, dy;
+  float *z, *wz, *ws, *wc;
+};
+
+void probe_cut_free(probe_cut* p) {
+  if (!p) return;
+  free(p->z);
+  free(p->wz);
+  free(p->ws);
+  free(p->wc);
+  free(p);
+}
+
+probe_cut* probe_cut_make(int nx, int ny, int wheel_cols, double dx, double dy, double R,
+                          double a) {
+  probe_cut* p = calloc(1, sizeof *p);
+  if (!p) return NULL;
+  p->nx = nx;
+  p->ny = ny;
+  p->cols = wheel_cols < nx ? wheel_cols : nx;
+  p->dx = dx;
+  p->dy = dy;
+  p->behind = 3;
+  p->ahead = (int)ceil(sqrt(a * (2 * R - a)) / dy) + 1;
+  p->rows = p->behind + p->ahead; /* window rows: offsets -behind .. ahead-1 */
+  p->z = malloc((size_t)nx * (size_t)ny * sizeof *p->z);
+  p->wz = malloc((size_t)(p->rows + 1) * sizeof *p->wz);
+  p->ws = malloc((size_t)(p->rows + 1) * sizeof *p->ws);
+  p->wc = malloc((size_t)(p->rows + 1) * sizeof *p->wc);
+  if (!p->z || !p->wz || !p->ws || !p->wc) {
+    probe_cut_free(p);
+    return NULL;
   }
   /* The arc once: row offset j from the lowest point, u = j dy. */
-  for (int i = 0; i <= rows; i++) {
-    double u = (double)(i - behind) * dy, sb = u / R, cb = sqrt(1 - sb * sb);
-    wz[i] = (float)(-a + u * u / (R * (1 + cb)));
-    ws[i] = (float)sb;
-    wc[i] = (float)cb;
+  for (int i = 0; i <= p->rows; i++) {
+    double u = (double)(i - p->behind) * dy, sb = u / R, cb = sqrt(1 - sb * sb);
+    p->wz[i] = (float)(-a + u * u / (R * (1 + cb)));
+    p->ws[i] = (float)sb;
+    p->wc[i] = (float)cb;
   }
-  for (int i = 0; i < rows; i++) {
-    ws[i] = 0.5f * (ws[i] + ws[i + 1]);
-    wc[i] = 0.5f * (wc[i] + wc[i + 1]);
+  for (int i = 0; i < p->rows; i++) {
+    p->ws[i] = 0.5f * (p->ws[i] + p->ws[i + 1]);
+    p->wc[i] = 0.5f * (p->wc[i] + p->wc[i + 1]);
   }
-  const int cols = wheel_cols < nx ? wheel_cols : nx;
+  return p;
+}
+
+double probe_cut_pass(probe_cut* p, probe_result* r) {
+  const int nx = p->nx, ny = p->ny, cols = p->cols, rows = p->rows;
+  float* z = p->z;
+  memset(z, 0, (size_t)nx * (size_t)ny * sizeof *z); /* flat workpiece, untimed */
   const long steps = (long)ny + rows; /* the lowest point from row -ahead to ny + behind */
-  for (int rep = 0; rep < repeat; rep++) {
-    memset(z, 0, (size_t)nx * (size_t)ny * sizeof *z); /* flat workpiece, untimed */
-    double cells = 0, engaged = 0, vol = 0, check = 0;
-    const double t0 = now_s();
-    for (long st = 0; st < steps; st++) {
-      long lo = st - ahead - behind, hi = lo + rows; /* window rows [lo, hi) */
-      long k0 = lo < 0 ? -lo : 0;                    /* offset into the arc */
-      if (lo < 0) lo = 0;
-      if (hi > ny) hi = ny;
-      const int n = (int)(hi - lo);
-      if (n <= 0) continue;
-      double tv = 0, tsin = 0, tcos = 0, tcells = 0; /* window totals: the force sum */
-      for (int ix = 0; ix < cols; ix++) {
-        float acc[4];
-        probe_column(z + (size_t)ix * (size_t)ny + (size_t)lo, wz + k0, ws + k0, wc + k0, n,
-                     acc);
-        tv += acc[0];
-        tsin += acc[1];
-        tcos += acc[2];
-        tcells += acc[3];
-      }
-      cells += (double)n * cols;
-      engaged += tcells;
-      vol += tv * dx * dy;
-      check += tv + tsin + tcos;
+  double cells = 0, engaged = 0, vol = 0, check = 0;
+  const double t0 = now_s();
+  for (long st = 0; st < steps; st++) {
+    long lo = st - p->ahead - p->behind, hi = lo + rows; /* window rows [lo, hi) */
+    long k0 = lo < 0 ? -lo : 0;                          /* offset into the arc */
+    if (lo < 0) lo = 0;
+    if (hi > ny) hi = ny;
+    const int n = (int)(hi - lo);
+    if (n <= 0) continue;
+    double tv = 0, tsin = 0, tcos = 0, tcells = 0; /* window totals: the force sum */
+    for (int ix = 0; ix < cols; ix++) {
+      float acc[4];
+      probe_column(z + (size_t)ix * (size_t)ny + (size_t)lo, p->wz + k0, p->ws + k0,
+                   p->wc + k0, n, acc);
+      tv += acc[0];
+      tsin += acc[1];
+      tcos += acc[2];
+      tcells += acc[3];
     }
-    const double t = now_s() - t0;
-    if (rep == 0 || t < r->seconds) r->seconds = t;
-    r->cells = cells;
-    r->engaged = engaged;
-    r->volume_m3 = vol;
-    r->checksum = check;
+    cells += (double)n * cols;
+    engaged += tcells;
+    vol += tv * p->dx * p->dy;
+    check += tv + tsin + tcos;
   }
-  free(z);
-  free(wz);
-  free(ws);
-  free(wc);
-  return 0;
+  const double t = now_s() - t0;
+  r->cells = cells;
+  r->engaged = engaged;
+  r->volume_m3 = vol;
+  r->checksum = check;
+  return t;
 }

@@ -9,18 +9,21 @@
 #include <stdint.h>
 
 typedef struct probe_result {
-  double seconds;      /* wall time of the pass's steps (best of the repeats) */
   double cells;        /* cell updates of one pass: rows x columns of every step's window */
   double engaged;      /* of those, cells that lost height */
   double volume_m3;    /* removed volume of the pass (sum of the clipped heights x dx dy) */
   double checksum;     /* sum of the window totals of every step (keeps the loop honest) */
 } probe_result;
 
-/* Grinds one pass over a flat nx x ny z-buffer (column-major floats, dx, dy) with a
- * wheel of radius R, wheel_cols columns wide, at depth a, one row per step; repeats it
- * `repeat` times on a fresh workpiece and reports the best.  Returns 0, or -1 when out of
- * memory. */
-int probe_cut_run(int nx, int ny, int wheel_cols, double dx, double dy, double R, double a,
-                  int repeat, probe_result* r);
+typedef struct probe_cut probe_cut;
+
+/* A flat nx x ny z-buffer (column-major floats, dx, dy) and a wheel of radius R,
+ * wheel_cols columns wide, at depth a; NULL when out of memory. */
+probe_cut* probe_cut_make(int nx, int ny, int wheel_cols, double dx, double dy, double R,
+                          double a);
+/* Grinds one pass, one row per step, on the workpiece made flat again (untimed); returns
+ * the wall seconds of the steps. */
+double probe_cut_pass(probe_cut* p, probe_result* r);
+void probe_cut_free(probe_cut* p);
 
 #endif
