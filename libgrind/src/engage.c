@@ -93,17 +93,16 @@ int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose*
   return 1;
 }
 
-/* One column: cut (mode CUT_WRITE, CUT_SAVE) or only measure (CUT_MEASURE) col[0..n)
- * against the wheel heights raised by lift; CUT_SAVE also keeps the heights before the
- * cut in save[0..n).  The three loops do the same arithmetic in the same order. */
-enum { CUT_MEASURE = 0, CUT_WRITE = 1, CUT_SAVE = 2 };
-
+/* One column: cut col[0..n) to the wheel heights raised by lift, summing what it lost.
+ * GRIND_CUT_SAVE also keeps the heights before the cut in save[0..n); GRIND_CUT_AGAIN
+ * cuts from those kept heights instead of col's (it replaces the kept cut by one at
+ * another lift).  The three loops do the same arithmetic in the same order. */
 static inline void cut_column(float* restrict col, float* restrict save,
                               const float* restrict wz, const float* restrict ws,
                               const float* restrict wc, int n, float lift, int mode,
                               float acc[4]) {
   float sum = 0, ssin = 0, scos = 0, cells = 0;
-  if (mode == CUT_SAVE) {
+  if (mode == GRIND_CUT_SAVE) {
 #pragma omp simd reduction(+ : sum, ssin, scos, cells)
     for (int k = 0; k < n; k++) {
       float h = col[k], w = wz[k] + lift;
@@ -116,10 +115,10 @@ static inline void cut_column(float* restrict col, float* restrict save,
       scos += d * wc[k];
       cells += d > 0 ? 1.0f : 0.0f;
     }
-  } else if (mode == CUT_WRITE) {
+  } else if (mode == GRIND_CUT_AGAIN) {
 #pragma omp simd reduction(+ : sum, ssin, scos, cells)
     for (int k = 0; k < n; k++) {
-      float h = col[k], w = wz[k] + lift;
+      float h = save[k], w = wz[k] + lift;
       float c = h < w ? h : w;
       float d = h - c;
       col[k] = c;
@@ -134,6 +133,7 @@ static inline void cut_column(float* restrict col, float* restrict save,
       float h = col[k], w = wz[k] + lift;
       float c = h < w ? h : w;
       float d = h - c;
+      col[k] = c;
       sum += d;
       ssin += d * ws[k];
       scos += d * wc[k];
@@ -146,32 +146,21 @@ static inline void cut_column(float* restrict col, float* restrict save,
   acc[3] = cells;
 }
 
-static void engage_sweep(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                         float lift_m, int mode) {
+void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,
+                      float lift_m, int mode) {
   const double area = m->cfg.dx_m * m->cfg.dy_m;
   const int n = fp->iy1 - fp->iy0;
   s->cells_swept += (int64_t)n * (fp->ix1 - fp->ix0);
   float* save = s->cut_undo;
-  for (int ix = fp->ix0; ix < fp->ix1; ix++) {
+  for (int ix = fp->ix0; ix < fp->ix1; ix++, save += n) {
     float acc[4];
     float* col = s->z + (size_t)ix * (size_t)m->ny + (size_t)fp->iy0;
     cut_column(col, save, s->wheel_z, s->w_sin, s->w_cos, n, lift_m, mode, acc);
-    if (mode == CUT_SAVE) save += n;
     s->strip_dv[ix] = (double)acc[0] * area;
     s->strip_sin[ix] = acc[1];
     s->strip_cos[ix] = acc[2];
     s->strip_cells[ix] = acc[3];
   }
-}
-
-void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                      float lift_m, int write) {
-  engage_sweep(m, s, fp, lift_m, write ? CUT_WRITE : CUT_MEASURE);
-}
-
-void grind_engage_cut_saving(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                             float lift_m) {
-  engage_sweep(m, s, fp, lift_m, CUT_SAVE);
 }
 
 void grind_engage_undo(const grind_model* m, grind_state* s, const grind_footprint* fp) {

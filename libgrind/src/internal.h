@@ -30,15 +30,13 @@ int grind_fail(char* err, size_t errsz, int code, const char* fmt, ...)
  * nothing can be touched (empty footprint). */
 int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose* p,
                          double lift_m, grind_footprint* fp);
-/* Cuts (write != 0) or only measures (write == 0) the footprint with the wheel raised by
- * lift_m, filling s->strip_* for columns [ix0, ix1). */
+/* Cuts the footprint to the wheel raised by lift_m, filling s->strip_* for columns
+ * [ix0, ix1) with what each column lost.  GRIND_CUT_SAVE keeps the heights it overwrites
+ * in s->cut_undo (a speculative cut); GRIND_CUT_AGAIN then replaces that cut by one at
+ * another lift, cutting from the kept heights; grind_engage_undo puts them back. */
+enum { GRIND_CUT = 0, GRIND_CUT_SAVE = 1, GRIND_CUT_AGAIN = 2 };
 void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                      float lift_m, int write);
-/* The same cut as grind_engage_cut(..., 1), keeping the heights it overwrites in
- * s->cut_undo, so that grind_engage_undo can put them back (a speculative cut). */
-void grind_engage_cut_saving(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                             float lift_m);
-/* Restores the footprint's heights from the last grind_engage_cut_saving on fp. */
+                      float lift_m, int mode);
 void grind_engage_undo(const grind_model* m, grind_state* s, const grind_footprint* fp);
 
 /* force.c */

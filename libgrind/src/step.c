@@ -8,7 +8,8 @@
  * in series between the wheel and the cut, but apply it to the wheel as a whole: within
  * the step the wheel's cutting surface yields by delta = c * Fn(delta), with c = 1/Kc (plus
  * any direct machine compliance given by the caller), and we solve that fixed point
- * exactly by safeguarded Newton iterations on measured (not yet cut) engagements.  In the
+ * exactly by safeguarded Newton iterations on measured engagements (each measurement a
+ * cut that the next one replaces; see contact_solve below).  In the
  * static case it gives eq. 10's result, Fn = Fn*(a - Fn/Kc), independently of the mesh.
  * The solve is implicit because an explicit (previous-step) deflection diverges: the
  * z-buffer's stiffness dFn/d(delta) is l_c/(a dy) times Fn, some thousands of N/um,
@@ -28,52 +29,39 @@ static int pose_ok(const grind_pose* p) {
          isfinite(p->omega_rad_per_s) && p->omega_rad_per_s > 0;
 }
 
-/* The contact solve's measurements.  The cut sees the lift only as a float (the wheel
- * heights are floats relative to the datum), so measurements at lifts with the same float
- * value are the same measurement.  The first one is a speculative cut (the z-buffer is
- * cut and its old heights kept in s->cut_undo): in a steady cut the solve ends at a lift
- * with the same float value (the Newton corrections are far below the float spacing of
- * the heights), and that cut is the step's cut, so the step sweeps the footprint once.
- * A measurement at another float lift first takes the speculative cut back, then
- * measures without cutting, as every measurement did before. */
+/* The contact solve's measurements are cuts.  The first cuts the footprint and keeps the
+ * heights it overwrote (s->cut_undo); each further one, at another lift, cuts again from
+ * those kept heights; the step's final cut is the last measurement when the solve ends at
+ * its lift, and one more cut from the kept heights otherwise.  The cut sees the lift only
+ * as a float (the wheel heights are floats relative to the datum), so a measurement at a
+ * lift with the same float value as the one in the z-buffer is that one, not swept again.
+ * In a steady cut the solve ends at the warm start's float lift (the Newton corrections
+ * are far below the float spacing of the heights), so the step sweeps its footprint once,
+ * as the rigid step does. */
 typedef struct contact_solve {
-  int spec;             /* the z-buffer holds the speculative cut at spec_lift */
-  float spec_lift;
-  double spec_fn, spec_dfn;
-  grind_output spec_out;
+  int cut;              /* the z-buffer holds a cut at cut_lift; s->cut_undo what it was */
+  float cut_lift;
+  double cut_fn, cut_dfn;
+  grind_output cut_out; /* that cut's forces (eqs. 1-5, 7) */
 } contact_solve;
 
 /* Measures the footprint with the wheel lifted by x: g(x) = x - c Fn(x) and g'(x). */
 static double measure(const grind_model* m, grind_state* s, const grind_footprint* fp,
                       double omega, double ec, double c, double x, double* gp,
                       contact_solve* cs) {
-  grind_output tmp;
-  double dfn, f;
   const float xf = (float)x;
-  if (cs->spec && xf == cs->spec_lift) {
-    f = cs->spec_fn;
-    dfn = cs->spec_dfn;
-  } else if (!cs->spec && cs->spec_lift != cs->spec_lift) { /* the first: cut, keep */
-    grind_engage_cut_saving(m, s, fp, xf);
-    f = grind_force_eval(m, s, fp, omega, ec, &cs->spec_out, &dfn);
-    cs->spec = 1;
-    cs->spec_lift = xf;
-    cs->spec_fn = f;
-    cs->spec_dfn = dfn;
-  } else {
-    if (cs->spec) {
-      grind_engage_undo(m, s, fp);
-      cs->spec = 0;
-    }
-    grind_engage_cut(m, s, fp, xf, 0);
-    f = grind_force_eval(m, s, fp, omega, ec, &tmp, &dfn);
+  if (!cs->cut || xf != cs->cut_lift) {
+    grind_engage_cut(m, s, fp, xf, cs->cut ? GRIND_CUT_AGAIN : GRIND_CUT_SAVE);
+    cs->cut = 1;
+    cs->cut_lift = xf;
+    cs->cut_fn = grind_force_eval(m, s, fp, omega, ec, &cs->cut_out, &cs->cut_dfn);
   }
-  *gp = 1 - c * dfn;
-  return x - c * f;
+  *gp = 1 - c * cs->cut_dfn;
+  return x - c * cs->cut_fn;
 }
 
-/* Solves delta = c * Fn(delta) on the footprint and returns delta.  On return either the
- * speculative cut is still in the z-buffer (cs->spec) or the footprint is as it was.
+/* Solves delta = c * Fn(delta) on the footprint and returns delta; the z-buffer then
+ * holds the cut of the last measurement (cs).
  * g(x) = x - c Fn(x) rises (Fn falls as the wheel lifts), g(0) <= 0, and from any x0 with
  * g(x0) < 0 the point x0 + c Fn(x0) has g >= 0: one measurement at the warm start x0 (the
  * previous step's lift) brackets the root, and Newton with bisection as a safeguard
@@ -119,30 +107,35 @@ int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
   memset(&s->raw, 0, sizeof s->raw);
   const double c = m->contact_compliance_m_per_N + extra_compliance;
   double lift = 0;
-  /* Trim the trailing rows assuming the lift will not fall far below the previous one;
-   * if it does, measure again with every row (rare: the lift changes slowly). */
+  /* Trim the trailing rows assuming the lift will not fall far below the previous one
+   * (see the retry below when it does). */
   double assumed = c > 0 ? fmax(0.0, s->prev_lift_m * (1 - 1e-3) - 1e-10) : 0.0;
   int engaged = grind_engage_prepare(m, s, p, assumed, &fp);
   contact_solve cs;
-  cs.spec = 0;
-  cs.spec_lift = NAN; /* no speculative cut yet */
+  cs.cut = 0;
   if (engaged && c > 0) {
     lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, s->prev_lift_m, &cs);
-    if (fp.trimmed && lift < assumed) {
-      if (cs.spec) grind_engage_undo(m, s, &fp);
-      cs.spec = 0;
-      cs.spec_lift = NAN; /* the full footprint gets its own speculative cut */
-      grind_engage_prepare(m, s, p, -1, &fp);
+    /* The trim holds only for a lift of at least the assumed one: if the lift fell
+     * below it (the wheel leaving the workpiece, a falling force), take the cut back
+     * and solve again on the rows that the lift found may still cut, and on every row
+     * if it falls again. */
+    for (int retry = 0; fp.trimmed && lift < assumed; retry++) {
+      grind_engage_undo(m, s, &fp);
+      cs.cut = 0;
+      assumed = retry < 2 ? fmax(0.0, lift * (1 - 1e-3) - 1e-10) : -1;
+      grind_engage_prepare(m, s, p, assumed, &fp);
       lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, lift, &cs);
     }
   }
   if (engaged) {
-    if (cs.spec && (float)lift == cs.spec_lift) {
-      s->raw = cs.spec_out; /* the speculative cut was the step's cut */
-    } else {
-      if (cs.spec) grind_engage_undo(m, s, &fp);
-      grind_engage_cut(m, s, &fp, (float)lift, 1);
+    if (!cs.cut) {
+      grind_engage_cut(m, s, &fp, (float)lift, GRIND_CUT); /* rigid */
       grind_force_eval(m, s, &fp, p->omega_rad_per_s, ec, &s->raw, NULL);
+    } else if ((float)lift != cs.cut_lift) {
+      grind_engage_cut(m, s, &fp, (float)lift, GRIND_CUT_AGAIN);
+      grind_force_eval(m, s, &fp, p->omega_rad_per_s, ec, &s->raw, NULL);
+    } else {
+      s->raw = cs.cut_out; /* the last measurement was the step's cut */
     }
     s->raw.contact_deflection_m = lift;
     s->removed_m3 += s->raw.mrr_m3_per_s * m->cfg.dt_s;
