@@ -36,21 +36,37 @@ double grind_force_eval(const grind_model* m, const grind_state* s, const grind_
   const double inv_mu = 1.0 / m->cfg.mu, spin = (double)m->cfg.wheel_spin;
   const double ec_scale = m->ec_scale * ec_factor;       /* exactly m->ec_scale for 1 */
   double fn = 0, ft = 0, fy = 0, fz = 0, dv = 0, cells = 0, dfn = 0;
+  /* A strip whose sums equal the previous strip's (bit for bit) has its forces too: on a
+   * surface that is uniform across X, as a flat or a wavy workpiece under the cylindrical
+   * wheel is, the strip law (a pow per strip) runs once per step instead of once per
+   * column.  The sums below add the same terms in the same order either way. */
+  double pv = -1, psin = 0, pcos = 0, pcells = 0;
+  double fn_j = 0, ft_j = 0, fy_j = 0, fz_j = 0, dfn_j = 0;
   for (int ix = fp->ix0; ix < fp->ix1; ix++) {
     double v = s->strip_dv[ix];
     if (!(v > 0)) continue;
-    double h = v / (dx * dt * vs);                         /* eq. 4, per strip */
-    double fn_j = ec_scale * pow(h, m->eps) * dx;          /* eqs. 1, 3, 5: Ec MRR / Vs */
-    double ft_j = fn_j * inv_mu;
-    double sum_dz = v / area;
-    double sb = s->strip_sin[ix] / sum_dz, cb = s->strip_cos[ix] / sum_dz; /* eq. 7 */
+    const double ssin = s->strip_sin[ix], scos = s->strip_cos[ix], nc = s->strip_cells[ix];
+    if (v != pv || ssin != psin || scos != pcos || nc != pcells) {
+      double h = v / (dx * dt * vs);                       /* eq. 4, per strip */
+      fn_j = ec_scale * pow(h, m->eps) * dx;               /* eqs. 1, 3, 5: Ec MRR / Vs */
+      ft_j = fn_j * inv_mu;
+      double sum_dz = v / area;
+      double sb = ssin / sum_dz, cb = scos / sum_dz;       /* eq. 7 */
+      fy_j = -fn_j * sb - spin * ft_j * cb;
+      fz_j = fn_j * cb - spin * ft_j * sb;
+      dfn_j = m->eps * fn_j / v * nc * area;               /* -d fn_j / d lift */
+      pv = v;
+      psin = ssin;
+      pcos = scos;
+      pcells = nc;
+    }
     fn += fn_j;
     ft += ft_j;
-    fy += -fn_j * sb - spin * ft_j * cb;
-    fz += fn_j * cb - spin * ft_j * sb;
+    fy += fy_j;
+    fz += fz_j;
     dv += v;
-    cells += s->strip_cells[ix];
-    dfn -= m->eps * fn_j / v * s->strip_cells[ix] * area; /* d fn_j / d lift */
+    cells += nc;
+    dfn -= dfn_j;
   }
   memset(out, 0, sizeof *out);
   out->fn_N = fn;
