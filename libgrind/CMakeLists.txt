@@ -41,6 +41,11 @@ set(GRIND_OPT_FLAGS -fopenmp-simd)
 if(GRIND_NATIVE)
   list(APPEND GRIND_OPT_FLAGS -march=native)
 endif()
+# engage.c's row loop takes square roots of clamped, non-negative numbers and selects
+# between values computed for every row: without errno and floating-point traps (which
+# nothing reads; no value changes) it has no branch and vectorises.
+set_source_files_properties(src/engage.c PROPERTIES COMPILE_OPTIONS
+                            "-fno-math-errno;-fno-trapping-math")
 # The benchmarks' compute probe (bench/probe_cut.c) is built with the same flags.
 set(GRIND_OPT_FLAGS ${GRIND_OPT_FLAGS} PARENT_SCOPE)
 

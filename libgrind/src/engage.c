@@ -76,11 +76,14 @@ int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose*
   for (int k = 0; k <= n; k++) {
     double u = u0 + (double)k * dy;
     double sb = u * inv_r;
-    sb = sb > 1 ? 1 : (sb < -1 ? -1 : sb);
+    sb = sb > 1 ? 1 : sb;
+    sb = sb < -1 ? -1 : sb;
     double cb = sqrt(1 - sb * sb);
     /* R - sqrt(R^2 - u^2) = u^2 / (R (1 + cos beta)), without cancellation for |u| << R;
-     * a row beyond the wheel (|u| >= R) is pushed out of reach. */
-    double rise = fabs(u) < R ? u * u / (R * (1 + cb)) : 1e30;
+     * a row beyond the wheel (|u| >= R) is pushed out of reach.  Computed for every row
+     * and then selected (1 + cb >= 1), so that the loop has no branch and vectorises. */
+    double rise = u * u / (R * (1 + cb));
+    rise = fabs(u) < R ? rise : 1e30;
     wz[k] = (float)(zrel + rise);
     ws[k] = (float)sb;
     wc[k] = (float)cb;
