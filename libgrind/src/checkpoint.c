@@ -66,7 +66,8 @@ static void pack_scalars(const grind_state* s, unsigned char* buf) {
   output_pack(&s->raw, d + 4);
   output_pack(&s->out, d + 13);
   d[22] = s->prev_y_m; d[23] = s->prev_zeff_m; d[24] = s->prev_lift_m;
-  d[25] = 0; d[26] = 0;                  /* spare */
+  d[25] = s->prev2_lift_m;               /* 0 in checkpoints written before it existed */
+  d[26] = 0;                             /* spare */
   k[0] = s->trail_valid; k[1] = s->prev_dir; k[2] = s->step; k[3] = s->cells_swept;
   for (int i = 0; i < GRIND_WARN_COUNT; i++) k[4 + i] = s->warnings[i];
   memcpy(buf, d, sizeof d);
@@ -86,6 +87,7 @@ static int unpack_scalars(grind_state* s, const unsigned char* buf) {
   output_unpack(&s->raw, d + 4);
   output_unpack(&s->out, d + 13);
   s->prev_y_m = d[22]; s->prev_zeff_m = d[23]; s->prev_lift_m = d[24];
+  s->prev2_lift_m = d[25];
   s->trail_valid = (int)k[0]; s->prev_dir = (int)k[1]; s->step = k[2]; s->cells_swept = k[3];
   for (int i = 0; i < GRIND_WARN_COUNT; i++) s->warnings[i] = k[4 + i];
   return 0;

@@ -204,7 +204,7 @@ void grind_state_reset(const grind_model* m, grind_state* s) {
   memset(&s->out, 0, sizeof s->out);
   s->trail_valid = 0;
   s->prev_dir = 0;
-  s->prev_x_m = s->prev_y_m = s->prev_zeff_m = s->prev_lift_m = 0;
+  s->prev_x_m = s->prev_y_m = s->prev_zeff_m = s->prev_lift_m = s->prev2_lift_m = 0;
   s->step = 0;
   s->cells_swept = 0;
   s->removed_m3 = 0;
@@ -223,6 +223,7 @@ void grind_state_copy(const grind_model* m, grind_state* d, const grind_state* s
   d->prev_y_m = s->prev_y_m;
   d->prev_zeff_m = s->prev_zeff_m;
   d->prev_lift_m = s->prev_lift_m;
+  d->prev2_lift_m = s->prev2_lift_m;
   d->step = s->step;
   d->cells_swept = s->cells_swept;
   d->removed_m3 = s->removed_m3;

@@ -64,8 +64,9 @@ static double measure(const grind_model* m, grind_state* s, const grind_footprin
  * holds the cut of the last measurement (cs).
  * g(x) = x - c Fn(x) rises (Fn falls as the wheel lifts), g(0) <= 0, and from any x0 with
  * g(x0) < 0 the point x0 + c Fn(x0) has g >= 0: one measurement at the warm start x0 (the
- * previous step's lift) brackets the root, and Newton with bisection as a safeguard
- * finishes it, usually in one or two more measurements in a steady cut. */
+ * previous step's lift, moved on by its trend) brackets the root, and Newton with
+ * bisection as a safeguard finishes it: in a steady cut the first measurement is usually
+ * converged already, in a moving one (entry, exit, waviness) one more. */
 static double solve_contact(const grind_model* m, grind_state* s, const grind_footprint* fp,
                             double omega, double ec, double c, double x0,
                             contact_solve* cs) {
@@ -80,9 +81,13 @@ static double solve_contact(const grind_model* m, grind_state* s, const grind_fo
     lo = 0;
     hi = x;
   }
-  const double tol = fmax(1e-13, 1e-7 * (x - g > 0 ? x - g : x));
+  /* Converged when the Newton correction is below 1e-6 of the lift: the cut resolves the
+   * lift no finer than the float spacing of the heights (about 1e-12 m at 10 um from the
+   * datum, 1e-6 of the 0.7 um lift of the reference cut), and below that g is the noise
+   * of which segments round which way. */
+  const double tol = fmax(1e-13, 1e-6 * (x - g > 0 ? x - g : x));
   for (int it = 0; it < 40; it++) {
-    if (fabs(g) <= tol || hi - lo <= 1e-13) return x;
+    if (fabs(g) <= tol * gp || hi - lo <= 1e-13) return x;
     double next = x - g / gp;                 /* Newton on g, g' >= 1 */
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi); /* keep inside the bracket */
     double step = fabs(next - x);
@@ -107,14 +112,29 @@ int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
   memset(&s->raw, 0, sizeof s->raw);
   const double c = m->contact_compliance_m_per_N + extra_compliance;
   double lift = 0;
-  /* Trim the trailing rows assuming the lift will not fall far below the previous one
-   * (see the retry below when it does). */
-  double assumed = c > 0 ? fmax(0.0, s->prev_lift_m * (1 - 1e-3) - 1e-10) : 0.0;
+  /* The warm start: the previous lift, moved on by its last change when the lift is
+   * moving (entering or leaving the workpiece, waviness), so that the solve starts about
+   * a second difference away from the root.  In a steady cut the change is a few float
+   * spacings of noise and the previous lift itself is the better guess (the step's cut is
+   * then usually the first measurement). */
+  double x0 = s->prev_lift_m;
+  const double trend = s->prev_lift_m - s->prev2_lift_m;
+  if (fabs(trend) > 1e-5 * s->prev_lift_m) x0 = fmax(0.0, x0 + trend);
+  /* Trim the trailing rows assuming the lift will not fall far below the previous one or
+   * the warm start (see the retry below when it does). */
+  double assumed = c > 0 ? fmax(0.0, fmin(x0, s->prev_lift_m) * (1 - 1e-3) - 1e-10) : 0.0;
   int engaged = grind_engage_prepare(m, s, p, assumed, &fp);
+  /* An empty trimmed footprint says only that nothing is cut at the assumed lift: as the
+   * wheel leaves the workpiece its lift relaxes and it cuts the rows behind deeper, so
+   * look again with the lowest lift there is (0, the trim then holds for any lift). */
+  if (!engaged && assumed > 0) {
+    assumed = 0;
+    engaged = grind_engage_prepare(m, s, p, assumed, &fp);
+  }
   contact_solve cs;
   cs.cut = 0;
   if (engaged && c > 0) {
-    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, s->prev_lift_m, &cs);
+    lift = solve_contact(m, s, &fp, p->omega_rad_per_s, ec, c, x0, &cs);
     /* The trim holds only for a lift of at least the assumed one: if the lift fell
      * below it (the wheel leaving the workpiece, a falling force), take the cut back
      * and solve again on the rows that the lift found may still cut, and on every row
@@ -148,6 +168,7 @@ int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
   s->prev_x_m = p->x_m;
   s->prev_y_m = p->y_m;
   s->prev_zeff_m = p->z_m + lift;
+  s->prev2_lift_m = s->prev_lift_m;
   s->prev_lift_m = lift;
   grind_filter_apply(m, s);
   s->step++;

@@ -90,6 +90,7 @@ class State(C.Structure):
         ("prev_y_m", C.c_double),
         ("prev_zeff_m", C.c_double),
         ("prev_lift_m", C.c_double),
+        ("prev2_lift_m", C.c_double),
         ("step", C.c_int64),
         ("cells_swept", C.c_int64),
         ("removed_m3", C.c_double),

@@ -208,6 +208,7 @@ typedef struct grind_state {
   int prev_dir;           /* sign of the previous step's Y travel */
   double prev_x_m, prev_y_m, prev_zeff_m; /* previous pose; zeff includes the lift */
   double prev_lift_m;
+  double prev2_lift_m;    /* the lift of the step before that: the warm start's trend */
 
   int64_t step;           /* steps taken since make or reset */
   int64_t cells_swept;    /* segments visited by the cut and measuring loops (benchmarks) */
