@@ -122,7 +122,7 @@ int grind_step_scaled(const grind_model* m, grind_state* s, const grind_pose* p,
   if (fabs(trend) > 1e-5 * s->prev_lift_m) x0 = fmax(0.0, x0 + trend);
   /* Trim the trailing rows assuming the lift will not fall far below the previous one or
    * the warm start (see the retry below when it does). */
-  double assumed = c > 0 ? fmax(0.0, fmin(x0, s->prev_lift_m) * (1 - 1e-3) - 1e-10) : 0.0;
+  double assumed = c > 0 ? fmax(0.0, fmin(x0, s->prev_lift_m) * (1 - 1e-4) - 1e-12) : 0.0;
   int engaged = grind_engage_prepare(m, s, p, assumed, &fp);
   /* An empty trimmed footprint says only that nothing is cut at the assumed lift: as the
    * wheel leaves the workpiece its lift relaxes and it cuts the rows behind deeper, so
