@@ -14,6 +14,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <string.h>
 
 /* How far behind the wheel's lowest point (towards where it came from) rows may still be
  * cut, or a negative number when all of them may.  After a step every row of its
@@ -75,11 +76,14 @@ int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose*
   for (int k = 0; k <= n; k++) {
     double u = u0 + (double)k * dy;
     double sb = u * inv_r;
-    sb = sb > 1 ? 1 : (sb < -1 ? -1 : sb);
+    sb = sb > 1 ? 1 : sb;
+    sb = sb < -1 ? -1 : sb;
     double cb = sqrt(1 - sb * sb);
     /* R - sqrt(R^2 - u^2) = u^2 / (R (1 + cos beta)), without cancellation for |u| << R;
-     * a row beyond the wheel (|u| >= R) is pushed out of reach. */
-    double rise = fabs(u) < R ? u * u / (R * (1 + cb)) : 1e30;
+     * a row beyond the wheel (|u| >= R) is pushed out of reach.  Computed for every row
+     * and then selected (1 + cb >= 1), so that the loop has no branch and vectorises. */
+    double rise = u * u / (R * (1 + cb));
+    rise = fabs(u) < R ? rise : 1e30;
     wz[k] = (float)(zrel + rise);
     ws[k] = (float)sb;
     wc[k] = (float)cb;
@@ -92,15 +96,32 @@ int grind_engage_prepare(const grind_model* m, grind_state* s, const grind_pose*
   return 1;
 }
 
-/* One column: cut (or measure) col[0..n) against the wheel heights raised by lift. */
-static inline void cut_column(float* restrict col, const float* restrict wz,
-                              const float* restrict ws, const float* restrict wc, int n,
-                              float lift, int write, float acc[4]) {
+/* One column: cut col[0..n) to the wheel heights raised by lift, summing what it lost.
+ * GRIND_CUT_SAVE also keeps the heights before the cut in save[0..n); GRIND_CUT_AGAIN
+ * cuts from those kept heights instead of col's (it replaces the kept cut by one at
+ * another lift).  The three loops do the same arithmetic in the same order. */
+static inline void cut_column(float* restrict col, float* restrict save,
+                              const float* restrict wz, const float* restrict ws,
+                              const float* restrict wc, int n, float lift, int mode,
+                              float acc[4]) {
   float sum = 0, ssin = 0, scos = 0, cells = 0;
-  if (write) {
+  if (mode == GRIND_CUT_SAVE) {
 #pragma omp simd reduction(+ : sum, ssin, scos, cells)
     for (int k = 0; k < n; k++) {
       float h = col[k], w = wz[k] + lift;
+      float c = h < w ? h : w;
+      float d = h - c;
+      save[k] = h;
+      col[k] = c;
+      sum += d;
+      ssin += d * ws[k];
+      scos += d * wc[k];
+      cells += d > 0 ? 1.0f : 0.0f;
+    }
+  } else if (mode == GRIND_CUT_AGAIN) {
+#pragma omp simd reduction(+ : sum, ssin, scos, cells)
+    for (int k = 0; k < n; k++) {
+      float h = save[k], w = wz[k] + lift;
       float c = h < w ? h : w;
       float d = h - c;
       col[k] = c;
@@ -115,6 +136,7 @@ static inline void cut_column(float* restrict col, const float* restrict wz,
       float h = col[k], w = wz[k] + lift;
       float c = h < w ? h : w;
       float d = h - c;
+      col[k] = c;
       sum += d;
       ssin += d * ws[k];
       scos += d * wc[k];
@@ -128,17 +150,25 @@ static inline void cut_column(float* restrict col, const float* restrict wz,
 }
 
 void grind_engage_cut(const grind_model* m, grind_state* s, const grind_footprint* fp,
-                      float lift_m, int write) {
+                      float lift_m, int mode) {
   const double area = m->cfg.dx_m * m->cfg.dy_m;
   const int n = fp->iy1 - fp->iy0;
   s->cells_swept += (int64_t)n * (fp->ix1 - fp->ix0);
-  for (int ix = fp->ix0; ix < fp->ix1; ix++) {
+  float* save = s->cut_undo;
+  for (int ix = fp->ix0; ix < fp->ix1; ix++, save += n) {
     float acc[4];
     float* col = s->z + (size_t)ix * (size_t)m->ny + (size_t)fp->iy0;
-    cut_column(col, s->wheel_z, s->w_sin, s->w_cos, n, lift_m, write, acc);
+    cut_column(col, save, s->wheel_z, s->w_sin, s->w_cos, n, lift_m, mode, acc);
     s->strip_dv[ix] = (double)acc[0] * area;
     s->strip_sin[ix] = acc[1];
     s->strip_cos[ix] = acc[2];
     s->strip_cells[ix] = acc[3];
   }
+}
+
+void grind_engage_undo(const grind_model* m, grind_state* s, const grind_footprint* fp) {
+  const int n = fp->iy1 - fp->iy0;
+  const float* save = s->cut_undo;
+  for (int ix = fp->ix0; ix < fp->ix1; ix++, save += n)
+    memcpy(s->z + (size_t)ix * (size_t)m->ny + (size_t)fp->iy0, save, (size_t)n * sizeof *save);
 }

@@ -168,8 +168,9 @@ grind_state* grind_state_make(const grind_model* m, char* err, size_t errsz) {
   s->strip_sin = malloc((size_t)m->nx * sizeof *s->strip_sin);
   s->strip_cos = malloc((size_t)m->nx * sizeof *s->strip_cos);
   s->strip_cells = malloc((size_t)m->nx * sizeof *s->strip_cells);
+  s->cut_undo = malloc(rows * (size_t)m->wheel_cols * sizeof *s->cut_undo);
   if (!s->z || !s->wheel_z || !s->w_sin || !s->w_cos || !s->strip_dv || !s->strip_sin ||
-      !s->strip_cos || !s->strip_cells)
+      !s->strip_cos || !s->strip_cells || !s->cut_undo)
     goto err;
   grind_state_reset(m, s);
   return s;
@@ -190,6 +191,7 @@ void grind_state_free(grind_state* s) {
   free(s->strip_sin);
   free(s->strip_cos);
   free(s->strip_cells);
+  free(s->cut_undo);
   free(s);
 }
 
@@ -202,7 +204,7 @@ void grind_state_reset(const grind_model* m, grind_state* s) {
   memset(&s->out, 0, sizeof s->out);
   s->trail_valid = 0;
   s->prev_dir = 0;
-  s->prev_x_m = s->prev_y_m = s->prev_zeff_m = s->prev_lift_m = 0;
+  s->prev_x_m = s->prev_y_m = s->prev_zeff_m = s->prev_lift_m = s->prev2_lift_m = 0;
   s->step = 0;
   s->cells_swept = 0;
   s->removed_m3 = 0;
@@ -221,6 +223,7 @@ void grind_state_copy(const grind_model* m, grind_state* d, const grind_state* s
   d->prev_y_m = s->prev_y_m;
   d->prev_zeff_m = s->prev_zeff_m;
   d->prev_lift_m = s->prev_lift_m;
+  d->prev2_lift_m = s->prev2_lift_m;
   d->step = s->step;
   d->cells_swept = s->cells_swept;
   d->removed_m3 = s->removed_m3;

@@ -90,10 +90,12 @@ class State(C.Structure):
         ("prev_y_m", C.c_double),
         ("prev_zeff_m", C.c_double),
         ("prev_lift_m", C.c_double),
+        ("prev2_lift_m", C.c_double),
         ("step", C.c_int64),
         ("cells_swept", C.c_int64),
         ("removed_m3", C.c_double),
         ("warnings", C.c_int64 * WARN_COUNT),
+        ("cut_undo", C.c_void_p),
     ]
 
 

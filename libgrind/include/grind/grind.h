@@ -218,11 +218,16 @@ typedef struct grind_state {
   int prev_dir;           /* sign of the previous step's Y travel */
   double prev_x_m, prev_y_m, prev_zeff_m; /* previous pose; zeff includes the lift */
   double prev_lift_m;
+  double prev2_lift_m;    /* the lift of the step before that: the warm start's trend */
 
   int64_t step;           /* steps taken since make or reset */
   int64_t cells_swept;    /* segments visited by the cut and measuring loops (benchmarks) */
   double removed_m3;      /* volume removed since make or reset */
   int64_t warnings[GRIND_WARN_COUNT];
+
+  /* Scratch of the contact solve: the heights its speculative cut overwrote, column by
+   * column ([max_rows x wheel_cols]), so that the cut can be taken back (step.c). */
+  float* cut_undo;
 } grind_state;
 
 /* Allocates a state for m with a flat z-buffer at height 0.  NULL (and a message in err)
