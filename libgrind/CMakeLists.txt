@@ -73,10 +73,19 @@ foreach(lib sundials_cvode sundials_arkode sundials_nvecserial sundials_sunmatri
   list(APPEND GRIND_DYN_LIBRARIES ${GRIND_LIB_${lib}})
 endforeach()
 # The static library carries C++ object code: its users link the C++ runtime too.
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+# (clang uses libstdc++ on Linux too unless told -stdlib=libc++; libc++ is Apple's default)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" OR
+   (CMAKE_CXX_COMPILER_ID MATCHES "Clang" AND NOT APPLE AND
+    NOT CMAKE_CXX_FLAGS MATCHES "-stdlib=libc\\+\\+"))
   set(GRIND_CXX_RUNTIME stdc++)
 elseif(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   set(GRIND_CXX_RUNTIME c++)
+endif()
+# The fuzz build (GRIND_FUZZ, tests/fuzz/README.md) leaves Eigen's template code
+# uninstrumented: its coverage is not the inputs' (the parsers, the checks) and
+# instrumented it takes most of the build's time.
+if(GRIND_FUZZ)
+  set_source_files_properties(src/linalg_eigen.cpp PROPERTIES COMPILE_OPTIONS "-fno-sanitize=all;-O1")
 endif()
 # For grind.pc's Libs.private (static linking through pkg-config).
 set(GRIND_PC_LIBS_PRIVATE "-lsundials_cvode -lsundials_arkode -lsundials_nvecserial -lsundials_sunmatrixsparse -lsundials_sunlinsolklu -lklu -l${GRIND_CXX_RUNTIME} -lm")

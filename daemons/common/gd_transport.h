@@ -79,6 +79,11 @@ int gd_transport_wait(gd_transport* t, double timeout_s);
 #define GD_TRANSPORT_DRAIN 1024
 int gd_transport_drain(gd_transport* t);
 
+/* One received datagram of n bytes through the whole receive path (gd_udpm_take, then the
+ * channel, size and fingerprint checks and the lcm-gen decoder, then the handler): what
+ * gd_transport_wait does with each datagram, without a socket (tests/fuzz). */
+void gd_transport_datagram(gd_transport* t, const unsigned char* buf, size_t n);
+
 /* Send; the utime fields are stamped here. */
 void gd_send_axis(gd_transport* t, grindmsg_axis_state_t* m);
 void gd_send_force(gd_transport* t, grindmsg_process_force_t* m);

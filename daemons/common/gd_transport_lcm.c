@@ -149,6 +149,13 @@ void gd_transport_close(gd_transport* t) {
   gd_cantransport_close(t);
 }
 
+void gd_transport_datagram(gd_transport* t, const unsigned char* buf, size_t n) {
+  const char* channel;
+  const unsigned char* p;
+  size_t len;
+  if (gd_udpm_take(t->k, buf, n, 0, &channel, &p, &len) == 1) dispatch(t, channel, p, len);
+}
+
 /* Reads up to max datagrams already waiting and hands each message on; how many. */
 static int read_datagrams(gd_transport* t, int max) {
   int n = 0;

@@ -263,9 +263,14 @@ int gd_udpm_recv(gd_udpm* u, gd_counters* k, const char** channel,
       k->udpm_kernel_dropped += (uint32_t)(dropped - u->kernel_dropped);
       u->kernel_dropped = dropped;
     }
+  return gd_udpm_take(k, u->rxbuf, (size_t)r, (msg.msg_flags & MSG_TRUNC) != 0, channel,
+                      payload, payload_len);
+}
+
+int gd_udpm_take(gd_counters* k, const unsigned char* buf, size_t n, int cut,
+                 const char** channel, const unsigned char** payload, size_t* payload_len) {
   k->udpm_datagrams++;
-  int why = gd_udpm_parse(u->rxbuf, (size_t)r, (msg.msg_flags & MSG_TRUNC) != 0, channel,
-                          payload, payload_len);
+  int why = gd_udpm_parse(buf, n, cut, channel, payload, payload_len);
   if (why != GD_UDPM_OK) {
     k->udpm_refused[why]++;
     k->rx_bad_decode++;

@@ -66,6 +66,12 @@ int gd_udpm_parse_url(const char* url, gd_udpm_url* u, char* err, size_t errsz);
 int gd_udpm_parse(const unsigned char* buf, size_t n, int cut, const char** channel,
                   const unsigned char** payload, size_t* payload_len);
 
+/* One datagram as it arrived, counted (k->udpm_datagrams, and by reason when refused):
+ * 1 with its channel and payload (gd_udpm_parse), 0 refused.  What gd_udpm_recv does with
+ * each datagram it reads; tests/fuzz/fuzz_lcm_datagram.c feeds it directly. */
+int gd_udpm_take(gd_counters* k, const unsigned char* buf, size_t n, int cut,
+                 const char** channel, const unsigned char** payload, size_t* payload_len);
+
 /* The sockets: one joined to the group and bound to GROUP:PORT (only datagrams sent to
  * the group arrive), non-blocking; one to send from. */
 typedef struct gd_udpm {
