@@ -36,6 +36,9 @@ if(GRIND_FUZZ)
 endif()
 if(GRIND_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  # GCC's -fsanitize=undefined leaves out a float converted to an integer it does not fit
+  # (clang's has it); the C sources get it (tests/fuzz found one: grind_pass_steps)
+  add_compile_options($<$<COMPILE_LANGUAGE:C>:-fsanitize=float-cast-overflow>)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

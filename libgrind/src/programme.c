@@ -29,7 +29,12 @@ double grind_pass_y_start(const grind_model* m, const grind_pass* pass) {
 int64_t grind_pass_steps(const grind_model* m, const grind_pass* pass) {
   if (!(pass->table_speed_m_per_s > 0)) return 0;
   double travel = m->cfg.workpiece_length_m + 2 * overrun(m, pass->z_m);
-  return (int64_t)ceil(travel / (pass->table_speed_m_per_s * m->cfg.dt_s)) + 1;
+  double q = ceil(travel / (pass->table_speed_m_per_s * m->cfg.dt_s));
+  /* a count no int64 holds (a speed of 1e-300 m/s) is clamped, not converted: that is
+   * undefined behaviour (found by tests/fuzz/fuzz_runconf.c); a programme refuses such a
+   * stroke (grind_programme_source_make) */
+  if (!(q < GRIND_PASS_MAX_STEPS)) return (int64_t)GRIND_PASS_MAX_STEPS;
+  return (int64_t)q + 1;
 }
 
 void grind_pass_pose(const grind_model* m, const grind_pass* pass, int64_t k, grind_pose* p) {

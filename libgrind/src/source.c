@@ -139,6 +139,24 @@ int grind_programme_source_make_returns(grind_programme_source* ps, const grind_
   }
   int rc = grind_return_check(m, ret, passes, n, err, errsz);
   if (rc < 0) return rc;
+  /* every stroke's steps, and the programme's, must be counted in an int64 with room */
+  double total = 0;
+  for (int i = 0; i < n; i++) {
+    int64_t k = grind_pass_steps(m, &passes[i]);
+    if (k >= (int64_t)GRIND_PASS_MAX_STEPS) {
+      if (err && errsz)
+        snprintf(err, errsz, "programme: stroke %d: more than %.0e steps (table speed %g m/s, "
+                 "dt %g s)", i, GRIND_PASS_MAX_STEPS, passes[i].table_speed_m_per_s,
+                 m->cfg.dt_s);
+      return GRIND_EINVAL;
+    }
+    total += (double)k + (double)grind_return_steps(m, ret);
+  }
+  if (!(total < 1e15)) {
+    if (err && errsz)
+      snprintf(err, errsz, "programme: %.3g steps in all; allowed: at most 1e15", total);
+    return GRIND_EINVAL;
+  }
   ps->model = m;
   ps->npasses = n;
   if (ret && ret->time_s > 0) {

@@ -92,5 +92,25 @@ int main(void) {
   CHECK_NEAR(p2.y_m, poses[2].y_m, 1e-18);
   CHECK_NEAR(p2.z_m, poses[2].z_m, 1e-18);
   CHECK_EQ_INT(tab.next(tab.self, 3, &sp), 0);
+
+  /* A stroke too slow to count its steps (tests/fuzz, runconf: a table speed of 1e-300
+   * m/s made grind_pass_steps convert ~1e300 to int64, undefined behaviour): the count is
+   * clamped to GRIND_PASS_MAX_STEPS (grind.h) and the programme refuses it, naming the
+   * stroke.  travel / (v dt) for the 0.26 m workpiece is far above 1e12 at each speed. */
+  grind_pass slow[2] = {base, base};
+  const double speeds[3] = {1e-300, 1e-12, 4.9e-300};
+  for (int i = 0; i < 3; i++) {
+    slow[1].table_speed_m_per_s = speeds[i];
+    CHECK(grind_pass_steps(&m, &slow[1]) == (int64_t)1e12);
+    err[0] = 0;
+    CHECK_EQ_INT(grind_programme_source_make(&ps, &m, slow, 2, err, sizeof err), GRIND_EINVAL);
+    CHECK(strstr(err, "stroke 1") != NULL && strstr(err, "steps") != NULL);
+  }
+  /* the fastest refused is just above the limit: 1e12 steps of dt */
+  slow[1].table_speed_m_per_s = c.workpiece_length_m / (2e12 * c.dt_s);
+  CHECK_EQ_INT(grind_programme_source_make(&ps, &m, slow, 2, err, sizeof err), GRIND_EINVAL);
+  slow[1].table_speed_m_per_s = base.table_speed_m_per_s;
+  CHECK_EQ_INT(grind_programme_source_make(&ps, &m, slow, 2, err, sizeof err), GRIND_OK);
+  grind_programme_source_free(&ps);
   return check_status();
 }

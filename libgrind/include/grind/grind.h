@@ -310,7 +310,10 @@ typedef struct grind_pass {
   int direction;              /* +1: the wheel moves towards +Y over the workpiece; -1 */
 } grind_pass;
 
-/* Number of steps of the stroke, and its first Y. */
+/* Number of steps of the stroke, and its first Y.  A stroke of more than
+ * GRIND_PASS_MAX_STEPS steps (1e12: 3 years at 10 kHz) is refused by the programme
+ * (grind_programme_source_make); grind_pass_steps clamps to that number. */
+#define GRIND_PASS_MAX_STEPS 1e12
 GRIND_API int64_t grind_pass_steps(const grind_model* m, const grind_pass* pass);
 GRIND_API double grind_pass_y_start(const grind_model* m, const grind_pass* pass);
 /* The pose of the pass at step k (0 <= k < grind_pass_steps), computed from k (not
