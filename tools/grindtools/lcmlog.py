@@ -188,14 +188,24 @@ def _steps_gap(path: Path, axis: set[int], force: set[int]) -> str | None:
                 total = max(total, n)
         except (OSError, ValueError, AttributeError):
             pass                                 # no usable summary: the log's own span
-    missing = total - len(have & set(range(total)))
+    # Counted over the steps the log has, never over the span 0..total: one corrupted
+    # step number (2**62) must not make a set of that many steps (tests/fuzz, lcm_log:
+    # set(range(total)) ran out of memory).
+    def within(steps: set[int]) -> int:
+        return sum(1 for s in steps if 0 <= s < total)
+
+    missing = total - within(have)
     if missing <= 0:
         return None
-    first = next(s for s in range(total) if s not in have)
+    first = 0
+    for s in sorted(k for k in have if 0 <= k < total):
+        if s != first:
+            break
+        first += 1
     return (f"{path}: the log's steps are not contiguous: {missing} of steps 0..{total - 1} "
             f"lack an axis state or a process force (the first: step {first}; "
-            f"{len(set(range(total)) - axis)} without an axis state, "
-            f"{len(set(range(total)) - force)} without a force): the passes are judged on "
+            f"{total - within(axis)} without an axis state, "
+            f"{total - within(force)} without a force): the passes are judged on "
             "the steps present")
 
 
