@@ -91,3 +91,24 @@ def test_a_log_step_number_of_2_62_is_judged_without_a_set_of_its_span(tmp_path)
     assert (f"not contiguous: {n + 1 - 13} of steps 0..{n} lack an axis state or a process "
             f"force (the first: step 12; {n + 1 - 13} without an axis state, {n + 1 - 13} "
             "without a force)") in r.stdout
+
+
+def test_a_log_channel_with_escape_sequences_is_named_escaped(tmp_path):
+    """Found by the lcm_log fuzz target: a channel name is the file's bytes, and the
+    message that lists the log's channels printed them raw (an ESC [2J clears the user's
+    terminal).  Only axis states, on GRIND_AXIS_STATE and on a channel "X" ESC "[2J": the
+    log is refused, the second channel shown as X\\x1b[2J."""
+    if COSIM_PY is None:
+        pytest.skip("the LCM message bindings are not built")
+    sys.path.insert(0, COSIM_PY)
+    sys.path.insert(0, str(FUZZ))
+    from make_seeds import axis, event
+    from grindtools import identify
+    m = axis(0, 0, 0.0, -1e-5).encode()
+    p = tmp_path / "cosim.lcmlog"
+    p.write_bytes(event(0, "GRIND_AXIS_STATE", m) + event(1, "X\x1b[2J", m))
+    with pytest.raises(identify.IdentifyError) as e:
+        identify.read_lcm_input(p, 1e-4, 400.0, 57.0, identify.Report())
+    msg = str(e.value)
+    assert "\x1b" not in msg
+    assert "X\\x1b[2J (1)" in msg and "GRIND_AXIS_STATE (1)" in msg

@@ -318,7 +318,10 @@ def read(path: Path, dt_s: float | None = None) -> Log:
         for k, r in store.items():
             store[k] = (rank[r[0]],) + r[1:]
     pass_of_event = {e: rank[seg] for e, seg in pass_of_event.items()}
-    have = ", ".join(f"{c} ({k})" for c, k in sorted(channels.items()))
+    # the channel names are the file's bytes (any ASCII, control characters too): escaped
+    # before they reach a message (found by the lcm_log fuzz target)
+    from .identify import shown
+    have = ", ".join(f"{shown(c, 80)} ({k})" for c, k in sorted(channels.items()))
     for ch, store in ((AXIS, axis), (FORCE, force)):
         if not store:
             raise LogError(f"{path}: no {'decodable ' if bad_decode[ch] else ''}{ch} events "
