@@ -112,3 +112,24 @@ def test_a_log_channel_with_escape_sequences_is_named_escaped(tmp_path):
     msg = str(e.value)
     assert "\x1b" not in msg
     assert "X\\x1b[2J (1)" in msg and "GRIND_AXIS_STATE (1)" in msg
+
+
+def test_a_resent_step_naming_another_segment_is_not_a_crash(tmp_path):
+    """Found by the lcm_log fuzz target: an axis state sent again for step 5 naming
+    segment 5 (its first copy, kept, names segment 0) ended identify with a KeyError.
+    Steps 0..11 of one stroke: read as that one stroke of 12 steps."""
+    if COSIM_PY is None:
+        pytest.skip("the LCM message bindings are not built")
+    sys.path.insert(0, COSIM_PY)
+    sys.path.insert(0, str(FUZZ))
+    from make_seeds import axis, event, force
+    from grindtools import lcmlog
+    ev = []
+    for step in range(12):
+        ev.append(event(len(ev), "GRIND_AXIS_STATE", axis(step, 0, 1e-5 * step, -1e-5).encode()))
+        ev.append(event(len(ev), "GRIND_PROCESS_FORCE", force(step, 0, 100.0).encode()))
+    ev.append(event(len(ev), "GRIND_AXIS_STATE", axis(5, 5, 5e-5, -1e-5).encode()))
+    p = tmp_path / "cosim.lcmlog"
+    p.write_bytes(b"".join(ev))
+    log = lcmlog.read(p, 1e-4)
+    assert len(log.strokes) == 1 and len(log.strokes[0].t_s) == 12

@@ -307,8 +307,11 @@ def read(path: Path, dt_s: float | None = None) -> Log:
         for k in [k for k, r in store.items() if r[0] not in real]:
             del store[k]
             phantom += 1
+    # Events of a segment that is no stroke (a phantom's, or a re-sent step's other
+    # segment, whose row was not kept: the fuzz target lcm_log found the KeyError below)
+    # place no damage.
+    pass_of_event = {e: seg for e, seg in pass_of_event.items() if seg in real}
     if phantom:
-        pass_of_event = {e: seg for e, seg in pass_of_event.items() if seg in real}
         warnings.append(f"{path}: {phantom} events name a segment no other event confirms (a "
                         "corrupted segment_start): dropped")
     # Segments by their first step -> strokes 0, 1, ... in order.
@@ -317,7 +320,7 @@ def read(path: Path, dt_s: float | None = None) -> Log:
     for store in (axis, force):
         for k, r in store.items():
             store[k] = (rank[r[0]],) + r[1:]
-    pass_of_event = {e: rank[seg] for e, seg in pass_of_event.items()}
+    pass_of_event = {e: rank[seg] for e, seg in pass_of_event.items() if seg in rank}
     # the channel names are the file's bytes (any ASCII, control characters too): escaped
     # before they reach a message (found by the lcm_log fuzz target)
     from .identify import shown
