@@ -54,12 +54,20 @@ endforeach()
 # pkg-config, from an install of this build into a scratch prefix.
 # Two tests, each in its own scratch directory, so that they can run in parallel and a
 # failure says which route broke.
+# A sanitizer build's library needs its consumer built with the same -fsanitize flags
+# (the runtime must come first, and the static library calls into it).
+set(GRIND_DOWNSTREAM_FLAGS "")
+if(GRIND_SANITIZE)
+  set(GRIND_DOWNSTREAM_FLAGS "-fsanitize=address,undefined")
+endif()
 add_test(NAME downstream_find_package
   COMMAND bash ${CMAKE_SOURCE_DIR}/tests/downstream/run.sh ${CMAKE_BINARY_DIR}
-          ${CMAKE_INSTALL_LIBDIR} "${CMAKE_C_COMPILER}" "${CMAKE_GENERATOR}" cmake)
+          ${CMAKE_INSTALL_LIBDIR} "${CMAKE_C_COMPILER}" "${CMAKE_GENERATOR}" cmake
+          "${GRIND_DOWNSTREAM_FLAGS}")
 add_test(NAME downstream_pkg_config
   COMMAND bash ${CMAKE_SOURCE_DIR}/tests/downstream/run.sh ${CMAKE_BINARY_DIR}
-          ${CMAKE_INSTALL_LIBDIR} "${CMAKE_C_COMPILER}" "${CMAKE_GENERATOR}" pkg-config)
+          ${CMAKE_INSTALL_LIBDIR} "${CMAKE_C_COMPILER}" "${CMAKE_GENERATOR}" pkg-config
+          "${GRIND_DOWNSTREAM_FLAGS}")
 set_tests_properties(downstream_find_package downstream_pkg_config PROPERTIES TIMEOUT 300)
 # Both install the same build tree (cmake --install writes install_manifest.txt there):
 # never at the same time.

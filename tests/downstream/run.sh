@@ -4,8 +4,11 @@
 #   cmake       find_package(grind 0.1) + grind::grind, then grind::grind_static
 #   pkg-config  cc main.c $(pkg-config --cflags --libs grind), run with LD_LIBRARY_PATH
 #   all         both (the default)
-# usage: run.sh BUILD_DIR [LIBDIR [CC [GENERATOR [MODE]]]]
+# usage: run.sh BUILD_DIR [LIBDIR [CC [GENERATOR [MODE [FLAGS]]]]]
 #   LIBDIR is the build's CMAKE_INSTALL_LIBDIR (GNUInstallDirs; "lib" if not given).
+#   FLAGS go to the consumer's compile and link (a GRIND_SANITIZE build's library needs
+#   "-fsanitize=address,undefined" there: the runtime first, its symbols for the static
+#   library; tests/c/process.cmake passes them).
 # Works in BUILD_DIR/downstream-MODE, wiped at start.  Exits non-zero on any failure.
 set -euo pipefail
 
@@ -14,6 +17,7 @@ libdir=${2:-lib}
 cc=${3:-cc}
 generator=${4:-}
 mode=${5:-all}
+flags=${6:-}
 here=$(cd "$(dirname "$0")" && pwd)
 tmp=$build/downstream-$mode
 prefix=$tmp/prefix
@@ -38,7 +42,8 @@ run_cmake() { # $1: shared | static
   say "find_package: configure and build ($kind)"
   cmake -S "$here" -B "$bdir" "${gen_args[@]}" -DCMAKE_C_COMPILER="$cc" \
         -DCMAKE_PREFIX_PATH="$prefix" -DGRIND_DOWNSTREAM_STATIC=$static \
-        -DCMAKE_FIND_USE_PACKAGE_REGISTRY=OFF > "$bdir.configure.log" 2>&1 ||
+        -DCMAKE_FIND_USE_PACKAGE_REGISTRY=OFF -DCMAKE_C_FLAGS="$flags" \
+        -DCMAKE_EXE_LINKER_FLAGS="$flags" > "$bdir.configure.log" 2>&1 ||
     { cat "$bdir.configure.log"; die "configure ($kind) failed"; }
   grep -q "grind_DIR:PATH=$prefix/" "$bdir/CMakeCache.txt" ||
     die "find_package found grind outside $prefix: $(grep grind_DIR "$bdir/CMakeCache.txt")"
@@ -73,7 +78,8 @@ run_pkg_config() {
     printf 'WARNING: grind.pc says prefix=%s, but it was installed under %s\n' \
            "$pc_prefix" "$prefix" >&2
   # shellcheck disable=SC2046  # the flags are meant to split
-  "$cc" -std=c11 "$here/main.c" -o "$odir/grind_downstream" $(pkg-config --cflags --libs grind) \
+  # shellcheck disable=SC2086  # so are the extra flags
+  "$cc" -std=c11 $flags "$here/main.c" -o "$odir/grind_downstream" $(pkg-config --cflags --libs grind) \
     || die "cc \$(pkg-config --cflags --libs grind) failed (grind.pc prefix=$pc_prefix)"
   say "run (pkg-config)"
   LD_LIBRARY_PATH=$prefix/$libdir "$odir/grind_downstream" || die "downstream program (pkg-config) failed"

@@ -49,9 +49,26 @@ def static_overrides(a_mm: float, vw: float, rpm: float, **extra) -> dict[str, o
     return o
 
 
+# What a test's subprocess keeps of this environment: which build it runs (GRIND_LIB,
+# GRIND_BUILD) and, in the sanitizer run (./grind test --sanitize), the preloaded ASan
+# runtime and the sanitizers' options, so that a subprocess loads the same library.
+PASS_THROUGH = ("GRIND_LIB", "GRIND_BUILD", "LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS",
+                "GRIND_SANITIZED")
+SANITIZED = os.environ.get("GRIND_SANITIZED") == "1"
+
+
+def sub_env(**extra: str) -> dict[str, str]:
+    """A subprocess's minimal environment: the tools on PYTHONPATH, /usr/bin:/bin, and
+    PASS_THROUGH."""
+    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env.update({k: os.environ[k] for k in PASS_THROUGH if k in os.environ})
+    env.update(extra)
+    return env
+
+
 def grind_cli(*args: str, check: bool = False) -> subprocess.CompletedProcess:
     """Runs the Python CLI (what ./grind sim runs) in a subprocess."""
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     return subprocess.run([sys.executable, "-m", "grindtools", *args], capture_output=True,
                           text=True, env=env, check=check, cwd=ROOT)
 
@@ -97,8 +114,8 @@ def cosim_env() -> dict[str, str]:
            "GRIND_LIB": str(COSIM_BUILD / "libgrind" / "libgrind.so"),
            "GRIND_BUILD": str(COSIM_BUILD)}
     # a sanitizer build (GRIND_SANITIZE) runs with its runtime preloaded and its options
-    env.update({k: os.environ[k] for k in ("LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS")
-                if k in os.environ})
+    env.update({k: os.environ[k] for k in ("LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS",
+                                           "GRIND_SANITIZED") if k in os.environ})
     return env
 
 

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import sub_env
 
 can = pytest.importorskip("can")
 canopen = pytest.importorskip("canopen")
@@ -227,7 +228,7 @@ def test_fault_injected_stops_and_fault_reset_recovers(bus, tmp_path):
     prog = tmp_path / "long.nc"
     prog.write_text("G90\nG0 Y-10\nM3 S1322\nG1 Y250 F3000\nG1 Y-10\nM5\nM30\n")
     out = tmp_path / "out"
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "cnc", str(prog), "--bus", bus.url,
                           "--clock", "wall", "--out", str(out)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
@@ -322,7 +323,7 @@ def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first, perio
     prog.write_text("G90\nG0 Y-10\nG1 Y250 F1500\nM30\n")
     lim = tmp_path / "lim.toml"
     lim.write_text(f"[drives]\nsync_watchdog = {'true' if watchdog else 'false'}\n")
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "cnc", str(prog), "--bus", bus.url,
                           "--clock", "wall", "--limits", str(lim), "--out", str(tmp_path / "o"),
                           "--period-ms", str(period_ms)],
@@ -379,7 +380,7 @@ def test_emulator_killed_drives_quick_stop(bus, tmp_path, watchdog, first, perio
 def test_setup_errors_name_the_cause(tmp_path):
     """Exit 3, nothing moved: no bus at the address, a bus name the hub has not, no drive
     on the bus, node ids that do not match the drives' axis roles (0x2000)."""
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     prog = ROOT / "tests" / "cnc" / "surface.nc"
 
     def cnc(url: str, *extra: str) -> subprocess.CompletedProcess:

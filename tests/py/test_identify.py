@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import B_MM, D_MM, K_N_PER_MM2, MU, N_EXP, ROOT, TABLE1, eq13_fn
+from conftest import B_MM, D_MM, K_N_PER_MM2, MU, N_EXP, ROOT, TABLE1, eq13_fn, sub_env
 
 K_TRUE = K_N_PER_MM2 / 1000.0      # J/mm^3
 TRUTH = {"K_J_per_mm3": K_TRUE, "n": N_EXP, "mu": MU}
@@ -435,7 +435,7 @@ def test_robust_fit_flags_and_discounts_a_bad_pass(clean, tmp_path, capsys):
 
 def test_exit_status_through_the_command_line(tmp_path):
     """python -m grindtools identify (what ./grind identify runs): exit 1, one message."""
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     if "GRIND_LIB" in os.environ:
         env["GRIND_LIB"] = os.environ["GRIND_LIB"]
     r = subprocess.run([sys.executable, "-m", "grindtools", "identify", str(tmp_path / "none"),

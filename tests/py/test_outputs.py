@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import grind_cli
+from conftest import grind_cli, sub_env
 
 SHORT = ["--set", "workpiece.length_mm=8", "--set", "workpiece.width_mm=57", "--quiet"]
 
@@ -101,7 +101,7 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "sim", "--out", str(out),
                           "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210",
-                          "--quiet"], env={"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"},
+                          "--quiet"], env=sub_env(),
                          stderr=subprocess.PIPE, text=True, cwd=ROOT)
     time.sleep(2.0)                      # in the simulation (a full pass takes longer)
     assert p.poll() is None

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import MU, ROOT, eq13_fn, grind_cli
+from conftest import MU, ROOT, eq13_fn, grind_cli, sub_env
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -202,7 +202,7 @@ SLOW_GRID = """
 def test_an_interrupted_sweep_resumes_without_redoing_a_point(tmp_path, sig):
     spec = _spec(tmp_path, SLOW_GRID)
     out = tmp_path / "sweep"
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "sweep", str(spec), "--out",
                           str(out), "--workers", "2"], env=env, cwd=ROOT,
                          stderr=subprocess.PIPE, text=True)

@@ -15,7 +15,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from conftest import grind_cli, run_sim
+from conftest import grind_cli, run_sim, sub_env
 
 surfalize = pytest.importorskip("surfalize")
 
@@ -174,9 +174,8 @@ def test_areal_parameters_do_not_depend_on_blas_threads():
         print(json.dumps(outputs.areal_parameters(res)["surface_areal"]))"""
     out = []
     for threads in ("1", "2"):
-        env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin",
-               "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads,
-               "MKL_NUM_THREADS": threads}
+        env = sub_env(OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
+                      MKL_NUM_THREADS=threads)
         r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            env=env, timeout=120)
         assert r.returncode == 0, r.stderr
