@@ -10,6 +10,7 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -133,3 +134,29 @@ def test_a_resent_step_naming_another_segment_is_not_a_crash(tmp_path):
     p.write_bytes(b"".join(ev))
     log = lcmlog.read(p, 1e-4)
     assert len(log.strokes) == 1 and len(log.strokes[0].t_s) == 12
+
+
+def test_a_position_whose_speed_overflows_leaves_the_pass_out(tmp_path):
+    """Found by the lcm_log fuzz target: finite positions whose step-to-step difference
+    overflows (cmd_y_m of +1e308 then -1e308: a speed of inf m/min) gave a usable pass with
+    an infinite table speed.  Such a pass is left out with the reason; the other pass of
+    the log (the same programme, sane) is kept."""
+    if COSIM_PY is None:
+        pytest.skip("the LCM message bindings are not built")
+    sys.path.insert(0, COSIM_PY)
+    sys.path.insert(0, str(FUZZ))
+    from make_seeds import axis, event, force
+    from grindtools import lcmlog
+    ev = []
+    for seg, crazy in ((0, False), (12, True)):
+        for k in range(12):
+            y = (1e308 if k % 2 else -1e308) if crazy else 1e-5 * k
+            ev.append(event(len(ev), "GRIND_AXIS_STATE", axis(seg + k, seg, y, -1e-5).encode()))
+            ev.append(event(len(ev), "GRIND_PROCESS_FORCE", force(seg + k, seg, 100.0).encode()))
+    p = tmp_path / "cosim.lcmlog"
+    p.write_bytes(b"".join(ev))
+    log = lcmlog.read(p, 1e-4)
+    assert [s.problem is None for s in log.strokes] == [True, False]
+    assert "table speed is not finite" in log.strokes[1].problem
+    # the sane pass: 1e-5 m a step of 1e-4 s is 0.1 m/s = 6 m/min
+    assert np.allclose(log.strokes[0].table_speed_m_per_min, 6.0)

@@ -405,7 +405,8 @@ def read(path: Path, dt_s: float | None = None) -> Log:
         y = np.array([axis[s][1] for s in sel])
         om = np.array([axis[s][4] for s in sel])
         dstep = np.diff(sel).astype(float)
-        v = np.abs(np.diff(y)) / (dstep * dt)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below
+            v = np.abs(np.diff(y)) / (dstep * dt)
         v = np.concatenate([v[:1], v])            # the first sample: the next one's speed
         lost = int(dstep.sum() - len(dstep))
         if lost > 0.2 * (len(sel) + lost):
@@ -418,8 +419,19 @@ def read(path: Path, dt_s: float | None = None) -> Log:
             # is only fewer samples.
             warnings.append(f"{path}: pass {p}: {lost} of its {len(sel) + lost} steps are "
                             "missing from the log; the pass is judged on the rest")
-        strokes.append(Stroke(p, sel * dt, fa[:, 0], fa[:, 1], v * 60.0,
-                              om * 60.0 / (2 * math.pi), cut * 1e3, problem))
+        with np.errstate(over="ignore", invalid="ignore"):
+            series = {"t_s": sel * dt, "table speed": v * 60.0,
+                      "wheel speed": om * 60.0 / (2 * math.pi)}
+        bad = [k for k, a in series.items() if not np.isfinite(a).all()]
+        if bad:
+            # finite positions and speeds whose differences or units overflow (cmd_y_m of
+            # 1e308 m; found by the lcm_log fuzz target): a corrupt log, not a measurement
+            problem = problem or (f"{path}: pass {p}: its {' and '.join(bad)} "
+                                  f"{'are' if len(bad) > 1 else 'is'} not finite (cmd_y_m up "
+                                  f"to {np.max(np.abs(y)):.3g} m, omega up to "
+                                  f"{np.max(np.abs(om)):.3g} rad/s: a corrupt log)")
+        strokes.append(Stroke(p, series["t_s"], fa[:, 0], fa[:, 1], series["table speed"],
+                              series["wheel speed"], cut * 1e3, problem))
     gap = _steps_gap(path, set(axis), set(force))
     if gap:
         warnings.append(gap)
