@@ -35,11 +35,17 @@ fi
 
 venv="$here/.venv"
 req="$here/tools/requirements.txt"
-stamp="$venv/.requirements.sha256"
 want=$(sha256sum "$req" | cut -d' ' -f1)
-if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+# One stamp per requirements file installed (its hash in the name): a venv shared by
+# several work trees (.venv a symbolic link) is brought up to each one's requirements
+# once, without the trees undoing each other's stamps.
+stamp="$venv/.requirements-$want"
+if [ ! -x "$venv/bin/python" ]; then
   echo "setup: creating Python venv at $venv"
   /usr/bin/python3 -m venv "$venv"
+fi
+if [ ! -f "$stamp" ]; then
+  echo "setup: installing the Python packages of tools/requirements.txt into $venv"
   "$venv/bin/python" -m pip install -q --disable-pip-version-check -r "$req"
-  echo "$want" > "$stamp"
+  touch "$stamp"
 fi
