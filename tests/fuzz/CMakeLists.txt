@@ -30,10 +30,12 @@ foreach(t ${fuzz_targets})
   endif()
   if(GRIND_FUZZ)
     # a short run on the seeds (./grind test runs this build's ctest when clang is there)
+    # (libFuzzer adds what it finds to the first folder: a scratch one, not the seeds)
+    file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/work_${t})
     add_test(NAME fuzz_run_${t}
              COMMAND fuzz_${t} -max_total_time=5 -timeout=10 -rss_limit_mb=2048
                      -print_final_stats=1 -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/
-                     ${inputs})
+                     ${CMAKE_CURRENT_BINARY_DIR}/work_${t} ${inputs})
   else()
     add_test(NAME fuzz_replay_${t} COMMAND fuzz_${t} ${inputs})
   endif()
