@@ -171,3 +171,28 @@ def check_hostile_counts(report: dict, status: dict) -> dict:
         counts[name] = {"refused": u["refused"], "ignored": u["ignored"],
                         "kernel_dropped": drop, "want": want}
     return counts
+
+
+# The sanitized run (./grind test --sanitize) records each test file's time and outcome
+# in $GRIND_BUILD/pytest-times.json: what the choice of CI's sanitized subset is made from.
+_TIMES: dict[str, dict] = {}
+
+
+def pytest_runtest_logreport(report):
+    if not SANITIZED:
+        return
+    f = report.nodeid.split("::")[0]
+    t = _TIMES.setdefault(f, {"seconds": 0.0, "passed": 0, "failed": 0, "skipped": 0})
+    t["seconds"] += report.duration
+    if report.when == "call" or report.outcome != "passed":
+        t[report.outcome] = t.get(report.outcome, 0) + 1
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if SANITIZED and _TIMES and os.environ.get("GRIND_BUILD"):
+        out = Path(os.environ["GRIND_BUILD"]) / "pytest-times.json"
+        try:
+            out.write_text(json.dumps(dict(sorted(_TIMES.items(), key=lambda kv: -kv[1]["seconds"])),
+                                      indent=1) + "\n")
+        except OSError:
+            pass
