@@ -55,6 +55,14 @@ def static_overrides(a_mm: float, vw: float, rpm: float, **extra) -> dict[str, o
 PASS_THROUGH = ("GRIND_LIB", "GRIND_BUILD", "LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS",
                 "GRIND_SANITIZED")
 SANITIZED = os.environ.get("GRIND_SANITIZED") == "1"
+# Tests that depend on wall-clock timing, skipped in the sanitized run: there the daemons
+# and the library run several times slower (ASan + UBSan, and Python with ASan's
+# allocator), so a real-time run at 1 kHz safe-stops on its stalls as its hold policy
+# says, and a kill timed to land in a return lands elsewhere.  The same code paths (the
+# receive path, the step, checkpoints and restarts) run sanitized in the lockstep tests.
+SKIP_TIMING_IF_SANITIZED = pytest.mark.skipif(
+    SANITIZED, reason="wall-clock timing: the sanitized build is several times slower "
+                      "(./grind test --sanitize; its lockstep tests cover the same code)")
 
 
 def sub_env(**extra: str) -> dict[str, str]:

@@ -18,7 +18,7 @@ import textwrap
 from pathlib import Path
 
 
-from conftest import COSIM_BUILD, check_hostile_counts, cosim_env, cosim_marks, run_json_script
+from conftest import COSIM_BUILD, SKIP_TIMING_IF_SANITIZED, check_hostile_counts, cosim_env, cosim_marks, run_json_script
 from cosim_cases import MACHINE, MODE, OVERRIDES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -294,6 +294,7 @@ def test_lockstep_with_returns_between_strokes_equals_offline_bit_for_bit(tmp_pa
     assert p["checkpoints_written"] == 3, p      # one a stroke: the returns are in them
 
 
+@SKIP_TIMING_IF_SANITIZED   # the kill is timed to land in the return
 def test_restart_during_a_return_rolls_back_to_the_stroke_and_ends_as_offline(tmp_path):
     # The return is the tail of its stroke's segment: a process daemon killed in it
     # resumes from that stroke's checkpoint, the dynamics daemon rolls back to the

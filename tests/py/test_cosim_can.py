@@ -24,7 +24,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from conftest import (COSIM_BUILD, D_MM, K_N_PER_MM2, N_EXP, cosim_env, cosim_marks,
+from conftest import (COSIM_BUILD, SKIP_TIMING_IF_SANITIZED, D_MM, K_N_PER_MM2, N_EXP, cosim_env, cosim_marks,
                       run_json_script)
 from cosim_cases import MACHINE, MODE, OVERRIDES
 
@@ -202,6 +202,7 @@ def test_lockstep_over_can_on_a_rigid_machine_is_within_the_force_law_bound_of_s
     assert 0 < out["surface_diff_vs_sim_m"] <= (1 + s) * 2.0 ** -31 + 2.0 ** -37
 
 
+@SKIP_TIMING_IF_SANITIZED
 def test_realtime_over_can_completes(tmp_path):
     # test_cosim_rt.py's run: two 75 mm strokes, ~2,000 periods of 1 ms (hold 100, as
     # there: this VM's hypervisor stalls would otherwise end it in the safe state)

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import pytest
 
-from conftest import COSIM_BUILD, check_hostile_counts, cosim_marks, run_json_script
+from conftest import (COSIM_BUILD, SKIP_TIMING_IF_SANITIZED, check_hostile_counts, cosim_marks,
+                      run_json_script)
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 BUILD = COSIM_BUILD
-pytestmark = cosim_marks(120)
+pytestmark = cosim_marks(120) + [SKIP_TIMING_IF_SANITIZED]   # real time at 1 kHz
 
 # Two strokes of 75 mm on the 57 mm wide workpiece (the default wheel and grid): 15,990
 # steps of dt = 0.12 ms, 8 per 1 ms period, so about 2,000 periods = 2 s at 1 kHz.
