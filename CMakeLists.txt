@@ -21,10 +21,24 @@ option(GRIND_NATIVE "Tune for this CPU (-march=native); turn off for portable pa
 option(GRIND_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(GRIND_BUILD_TESTS "Build the tests" ${PROJECT_IS_TOP_LEVEL})
 option(GRIND_BUILD_BENCH "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
+# libFuzzer targets (tests/fuzz/README.md, ./grind fuzz): needs clang; implies the
+# sanitizers and coverage instrumentation of every library.
+option(GRIND_FUZZ "Build the fuzz targets with libFuzzer (clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wshadow -Wno-unused-parameter)
+if(GRIND_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GRIND_FUZZ needs clang (libFuzzer): configure with "
+                        "-DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14")
+  endif()
+  set(GRIND_SANITIZE ON)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 if(GRIND_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  # GCC's -fsanitize=undefined leaves out a float converted to an integer it does not fit
+  # (clang's has it); the C sources get it (tests/fuzz found one: grind_pass_steps)
+  add_compile_options($<$<COMPILE_LANGUAGE:C>:-fsanitize=float-cast-overflow>)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -50,6 +64,9 @@ endif()
 if(GRIND_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+elseif(GRIND_FUZZ)
+  enable_testing()
+  add_subdirectory(tests/fuzz)
 endif()
 if(GRIND_BUILD_BENCH)
   add_subdirectory(bench)

@@ -49,9 +49,34 @@ def static_overrides(a_mm: float, vw: float, rpm: float, **extra) -> dict[str, o
     return o
 
 
+# What a test's subprocess keeps of this environment: which build it runs (GRIND_LIB,
+# GRIND_BUILD) and, in the sanitizer run (./grind test --sanitize), the preloaded ASan
+# runtime and the sanitizers' options, so that a subprocess loads the same library.
+PASS_THROUGH = ("GRIND_LIB", "GRIND_BUILD", "LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS",
+                "GRIND_SANITIZED")
+SANITIZED = os.environ.get("GRIND_SANITIZED") == "1"
+# Tests that depend on wall-clock timing, skipped in the sanitized run: there the daemons
+# and the library run several times slower (ASan + UBSan, and Python with ASan's
+# allocator), so a real-time run at 1 kHz safe-stops on its stalls as its hold policy
+# says, and a kill timed to land in a return lands elsewhere.  The same code paths (the
+# receive path, the step, checkpoints and restarts) run sanitized in the lockstep tests.
+SKIP_TIMING_IF_SANITIZED = pytest.mark.skipif(
+    SANITIZED, reason="wall-clock timing: the sanitized build is several times slower "
+                      "(./grind test --sanitize; its lockstep tests cover the same code)")
+
+
+def sub_env(**extra: str) -> dict[str, str]:
+    """A subprocess's minimal environment: the tools on PYTHONPATH, /usr/bin:/bin, and
+    PASS_THROUGH."""
+    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env.update({k: os.environ[k] for k in PASS_THROUGH if k in os.environ})
+    env.update(extra)
+    return env
+
+
 def grind_cli(*args: str, check: bool = False) -> subprocess.CompletedProcess:
     """Runs the Python CLI (what ./grind sim runs) in a subprocess."""
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     return subprocess.run([sys.executable, "-m", "grindtools", *args], capture_output=True,
                           text=True, env=env, check=check, cwd=ROOT)
 
@@ -97,8 +122,8 @@ def cosim_env() -> dict[str, str]:
            "GRIND_LIB": str(COSIM_BUILD / "libgrind" / "libgrind.so"),
            "GRIND_BUILD": str(COSIM_BUILD)}
     # a sanitizer build (GRIND_SANITIZE) runs with its runtime preloaded and its options
-    env.update({k: os.environ[k] for k in ("LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS")
-                if k in os.environ})
+    env.update({k: os.environ[k] for k in ("LD_PRELOAD", "ASAN_OPTIONS", "UBSAN_OPTIONS",
+                                           "GRIND_SANITIZED") if k in os.environ})
     return env
 
 
@@ -154,3 +179,28 @@ def check_hostile_counts(report: dict, status: dict) -> dict:
         counts[name] = {"refused": u["refused"], "ignored": u["ignored"],
                         "kernel_dropped": drop, "want": want}
     return counts
+
+
+# The sanitized run (./grind test --sanitize) records each test file's time and outcome
+# in $GRIND_BUILD/pytest-times.json: what the choice of CI's sanitized subset is made from.
+_TIMES: dict[str, dict] = {}
+
+
+def pytest_runtest_logreport(report):
+    if not SANITIZED:
+        return
+    f = report.nodeid.split("::")[0]
+    t = _TIMES.setdefault(f, {"seconds": 0.0, "passed": 0, "failed": 0, "skipped": 0})
+    t["seconds"] += report.duration
+    if report.when == "call" or report.outcome != "passed":
+        t[report.outcome] = t.get(report.outcome, 0) + 1
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if SANITIZED and _TIMES and os.environ.get("GRIND_BUILD"):
+        out = Path(os.environ["GRIND_BUILD"]) / "pytest-times.json"
+        try:
+            out.write_text(json.dumps(dict(sorted(_TIMES.items(), key=lambda kv: -kv[1]["seconds"])),
+                                      indent=1) + "\n")
+        except OSError:
+            pass

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import grind_cli
+from conftest import grind_cli, sub_env
 
 SHORT = ["--set", "workpiece.length_mm=8", "--set", "workpiece.width_mm=57", "--quiet"]
 
@@ -101,7 +101,7 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "sim", "--out", str(out),
                           "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210", "--passes", "6",
-                          "--quiet"], env={"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"},
+                          "--quiet"], env=sub_env(),
                          stderr=subprocess.PIPE, text=True, cwd=ROOT,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(2.0)                      # in the simulation (six passes take longer)
@@ -135,7 +135,7 @@ def test_the_run_stays_within_its_memory_estimate(tmp_path, case):
     import sys
     from conftest import ROOT
     out = tmp_path / "r"
-    env = {"PYTHONPATH": str(ROOT / "tools"), "PATH": "/usr/bin:/bin"}
+    env = sub_env()
     r = subprocess.run([sys.executable, "-c", PEAK, "sim", "--out", str(out), "--quiet", *case],
                        capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 0, r.stderr

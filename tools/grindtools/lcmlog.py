@@ -188,14 +188,24 @@ def _steps_gap(path: Path, axis: set[int], force: set[int]) -> str | None:
                 total = max(total, n)
         except (OSError, ValueError, AttributeError):
             pass                                 # no usable summary: the log's own span
-    missing = total - len(have & set(range(total)))
+    # Counted over the steps the log has, never over the span 0..total: one corrupted
+    # step number (2**62) must not make a set of that many steps (tests/fuzz, lcm_log:
+    # set(range(total)) ran out of memory).
+    def within(steps: set[int]) -> int:
+        return sum(1 for s in steps if 0 <= s < total)
+
+    missing = total - within(have)
     if missing <= 0:
         return None
-    first = next(s for s in range(total) if s not in have)
+    first = 0
+    for s in sorted(k for k in have if 0 <= k < total):
+        if s != first:
+            break
+        first += 1
     return (f"{path}: the log's steps are not contiguous: {missing} of steps 0..{total - 1} "
             f"lack an axis state or a process force (the first: step {first}; "
-            f"{len(set(range(total)) - axis)} without an axis state, "
-            f"{len(set(range(total)) - force)} without a force): the passes are judged on "
+            f"{total - within(axis)} without an axis state, "
+            f"{total - within(force)} without a force): the passes are judged on "
             "the steps present")
 
 
@@ -297,8 +307,11 @@ def read(path: Path, dt_s: float | None = None) -> Log:
         for k in [k for k, r in store.items() if r[0] not in real]:
             del store[k]
             phantom += 1
+    # Events of a segment that is no stroke (a phantom's, or a re-sent step's other
+    # segment, whose row was not kept: the fuzz target lcm_log found the KeyError below)
+    # place no damage.
+    pass_of_event = {e: seg for e, seg in pass_of_event.items() if seg in real}
     if phantom:
-        pass_of_event = {e: seg for e, seg in pass_of_event.items() if seg in real}
         warnings.append(f"{path}: {phantom} events name a segment no other event confirms (a "
                         "corrupted segment_start): dropped")
     # Segments by their first step -> strokes 0, 1, ... in order.
@@ -307,8 +320,11 @@ def read(path: Path, dt_s: float | None = None) -> Log:
     for store in (axis, force):
         for k, r in store.items():
             store[k] = (rank[r[0]],) + r[1:]
-    pass_of_event = {e: rank[seg] for e, seg in pass_of_event.items()}
-    have = ", ".join(f"{c} ({k})" for c, k in sorted(channels.items()))
+    pass_of_event = {e: rank[seg] for e, seg in pass_of_event.items() if seg in rank}
+    # the channel names are the file's bytes (any ASCII, control characters too): escaped
+    # before they reach a message (found by the lcm_log fuzz target)
+    from .identify import shown
+    have = ", ".join(f"{shown(c, 80)} ({k})" for c, k in sorted(channels.items()))
     for ch, store in ((AXIS, axis), (FORCE, force)):
         if not store:
             raise LogError(f"{path}: no {'decodable ' if bad_decode[ch] else ''}{ch} events "
@@ -389,7 +405,8 @@ def read(path: Path, dt_s: float | None = None) -> Log:
         y = np.array([axis[s][1] for s in sel])
         om = np.array([axis[s][4] for s in sel])
         dstep = np.diff(sel).astype(float)
-        v = np.abs(np.diff(y)) / (dstep * dt)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below
+            v = np.abs(np.diff(y)) / (dstep * dt)
         v = np.concatenate([v[:1], v])            # the first sample: the next one's speed
         lost = int(dstep.sum() - len(dstep))
         if lost > 0.2 * (len(sel) + lost):
@@ -402,8 +419,19 @@ def read(path: Path, dt_s: float | None = None) -> Log:
             # is only fewer samples.
             warnings.append(f"{path}: pass {p}: {lost} of its {len(sel) + lost} steps are "
                             "missing from the log; the pass is judged on the rest")
-        strokes.append(Stroke(p, sel * dt, fa[:, 0], fa[:, 1], v * 60.0,
-                              om * 60.0 / (2 * math.pi), cut * 1e3, problem))
+        with np.errstate(over="ignore", invalid="ignore"):
+            series = {"t_s": sel * dt, "table speed": v * 60.0,
+                      "wheel speed": om * 60.0 / (2 * math.pi)}
+        bad = [k for k, a in series.items() if not np.isfinite(a).all()]
+        if bad:
+            # finite positions and speeds whose differences or units overflow (cmd_y_m of
+            # 1e308 m; found by the lcm_log fuzz target): a corrupt log, not a measurement
+            problem = problem or (f"{path}: pass {p}: its {' and '.join(bad)} "
+                                  f"{'are' if len(bad) > 1 else 'is'} not finite (cmd_y_m up "
+                                  f"to {np.max(np.abs(y)):.3g} m, omega up to "
+                                  f"{np.max(np.abs(om)):.3g} rad/s: a corrupt log)")
+        strokes.append(Stroke(p, series["t_s"], fa[:, 0], fa[:, 1], series["table speed"],
+                              series["wheel speed"], cut * 1e3, problem))
     gap = _steps_gap(path, set(axis), set(force))
     if gap:
         warnings.append(gap)
