@@ -143,7 +143,8 @@ def write_forces_csv(path: Path, records: np.ndarray) -> None:
     table = records[:, idx]          # a copy (fancy index), scaled in place: one table
     table *= scale
     # formatted by the library (grind_table_write_csv): what np.savetxt with these formats
-    # writes, byte for byte (tests/py/test_outputs.py), ten times as fast
+    # writes, byte for byte (tests/py/test_outputs.py), outside the interpreter (a thread
+    # writes it beside the other files)
     assert {fm for *_, fm in CSV_COLUMNS} <= {"%.9g", "%d"}
     native.write_csv(path, ",".join(n for n, _, _, _ in CSV_COLUMNS) + "\n", table,
                      [fm == "%d" for *_, fm in CSV_COLUMNS], 9)
