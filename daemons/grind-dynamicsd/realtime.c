@@ -5,8 +5,9 @@
  * applies the hold policy, advances the source and the structure nsub loop steps with
  * the latest force (a period does not cross a segment's end) and sends the axis state of
  * the period's first step.  Without a fresh force for longer than the hold limit
- * (--hold-ms, or --hold-periods; gd_hold in gd_common.h): safe stop (feed hold, wheel retract), exit 3 -- or, with --await-resume-s, the wheel
- * stays retracted until a restarted process daemon's RESUME rolls the loop back.
+ * (--hold-ms, or --hold-periods; gd_hold in gd_common.h): safe stop (feed hold, wheel
+ * retract), exit 3 -- or, with --await-resume-s, the wheel stays retracted until a
+ * restarted process daemon's RESUME rolls the loop back.
  */
 #include <string.h>
 

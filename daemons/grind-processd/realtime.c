@@ -6,8 +6,7 @@
  * axis state), cut the z-buffer over the period's steps along the latest axis state's
  * path, publish the force.  Without a fresh axis state the last one is held (its path goes
  * on) for at most the hold limit (--hold-ms, or --hold-periods; gd_hold in gd_common.h),
- * then the daemon stops cutting (safe stop,
- * exit 3).  After a stall the steps of periods whose axis states were superseded are cut
+ * then the daemon stops cutting (safe stop, exit 3).  After a stall the steps of periods whose axis states were superseded are cut
  * with the newest; when the next segment's first state supersedes the last ones of a
  * segment, that segment is finished first with the state in use, so that none of its
  * steps is left uncut.
