@@ -113,30 +113,27 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     assert sorted(q.name for q in tmp_path.iterdir()) == ["r"]      # nothing hidden left
 
 
+# The process's own peak: VmHWM of /proc/self/status (the high-water mark of its memory
+# map, new at exec).  Not getrusage's ru_maxrss: Linux carries that across fork and exec,
+# so a child of a large pytest process reports pytest's size (300 MB late in a full run).
 PEAK = """
-import json, resource, sys
+import json, sys
 from grindtools import cli
 rc = cli.main(sys.argv[1:])
-print(json.dumps({"rc": rc, "maxrss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+hwm = next(l for l in open("/proc/self/status") if l.startswith("VmHWM:")).split()[1]
+print(json.dumps({"rc": rc, "maxrss": int(hwm) * 1024}))
 """
 
 
 @pytest.mark.parametrize("case", [
     # cell-heavy: the reference pass on the whole 260 x 210 mm block (5.46 million cells)
     [],
-    # step-heavy: a 57 x 30 mm workpiece at dt = 3 us (about 160,000 steps).  Run alone
-    # it peaks at 122 MB against the estimate's 222 MB; in two full-suite runs on clean
-    # clones (2026-12-17) it peaked at 300 and 305 MB, which is not understood yet: marked
-    # as a known failure (not strict) until it is, so that it is still run and seen
-    pytest.param(["--set", "workpiece.width_mm=57", "--set", "workpiece.length_mm=30",
-                  "--dt-s", "3e-6"],
-                 marks=pytest.mark.xfail(strict=False, reason=(
-                     "in full-suite CI runs the peak reached 300-305 MB against a 222 MB "
-                     "estimate; alone 122 MB; cause not found (issue 12 note)"))),
+    # step-heavy: a 57 x 30 mm workpiece at dt = 3 us (about 160,000 steps)
+    ["--set", "workpiece.width_mm=57", "--set", "workpiece.length_mm=30", "--dt-s", "3e-6"],
 ], ids=["cells", "steps"])
 def test_the_run_stays_within_its_memory_estimate(tmp_path, case):
     # The estimate (tools/grindtools/memory.py: every buffer of the run, summed) is in
-    # summary.json; the process's measured peak (ru_maxrss) stays within 1.2 x of it, and
+    # summary.json; the process's measured peak (VmHWM) stays within 1.2 x of it, and
     # the estimate is no more than twice the peak (it refuses no run that would fit).
     import json
     import sys

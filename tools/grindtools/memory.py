@@ -19,7 +19,7 @@ bound of the peak: not all of them are alive at once), from the code that holds 
   (a run on a 57 x 30 mm workpiece peaks at about 0.14 GB here).
 
 tests/py/test_outputs.py runs a cell-heavy and a step-heavy case and holds the measured
-peak (ru_maxrss) within 1.2 x the estimate, and the estimate within 2 x the peak.
+peak (VmHWM, the process's own high-water mark) within 1.2 x the estimate, and the estimate within 2 x the peak.
 """
 
 from __future__ import annotations
