@@ -183,14 +183,21 @@ static void test_format(void) {
   /* round trips: every DLC, both id forms, through send and through frame */
   for (int ext = 0; ext <= 1; ext++)
     for (int dlc = 0; dlc <= 8; dlc++) {
-      gd_can_frame a = {ext ? 0x1F00AA55u : 0x7A5u, (uint8_t)ext, (uint8_t)dlc, {0}};
+      /* zeroed whole, padding too: the frames are compared with memcmp */
+      gd_can_frame a;
+      memset(&a, 0, sizeof a);
+      a.id = ext ? 0x1F00AA55u : 0x7A5u;
+      a.ext = (uint8_t)ext;
+      a.dlc = (uint8_t)dlc;
       for (int i = 0; i < dlc && i < 8; i++) a.data[i] = (uint8_t)(0x11 * i + 0x0F);
       gd_ct_msg m;
+      memset(&m, 0, sizeof m);
       int n = gd_ct_format_send(s, sizeof s, &a);
       CHECK_EQ_INT(gd_ct_parse(s, (size_t)n, &m), 0);
       CHECK_EQ_INT(m.kind, GD_CT_SEND);
       CHECK(memcmp(&m.frame, &a, sizeof a) == 0);
       n = gd_ct_format_frame(s, sizeof s, &a, 42, 7);
+      memset(&m, 0, sizeof m);
       CHECK_EQ_INT(gd_ct_parse(s, (size_t)n, &m), 0);
       CHECK_EQ_INT(m.kind, GD_CT_FRAME);
       CHECK(memcmp(&m.frame, &a, sizeof a) == 0);
