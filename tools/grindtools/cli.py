@@ -125,7 +125,7 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
     dx, dy = res.si["dx_m"], res.si["dy_m"]
     w = outputs.waviness_of(res)
     if pictures:
-        painter = painter or plots.Painter.here()
+        painter = painter or plots.Painter(fork=False)
         painter.submit(tmp / "surface_render.png", plots.prepare_render(
             res.heights_m, dx, dy, "ground surface, shaded relief" + label))
         painter.submit(tmp / "surface.png", plots.prepare_surface(
@@ -188,7 +188,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         return motion.cmd_sim_motion(args, cfg)
     from . import plots
     # the pictures' process first: it imports matplotlib while the simulation runs
-    with (plots.Painter() if not args.no_pictures else plots.Painter.here()) as painter:
+    with plots.Painter(fork=not args.no_pictures) as painter:
         t0 = time.perf_counter()
         res = sim.run(cfg, progress=False if args.quiet else None)
         wall = time.perf_counter() - t0

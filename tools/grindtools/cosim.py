@@ -31,6 +31,7 @@ snapshots stay on LCM.
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
 import shutil
@@ -39,6 +40,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -424,9 +426,6 @@ class _Tee:
     user even when the file cannot be written (a full disk)."""
 
     def __init__(self, proc: subprocess.Popen, path: Path, keep: int = 40):
-        import collections
-        import threading
-        self._threading = threading
         self.path, self.error = path, ""
         self._last = collections.deque(maxlen=keep)
         try:
@@ -436,7 +435,7 @@ class _Tee:
         self.follow(proc)
 
     def follow(self, proc: subprocess.Popen) -> None:
-        self._t = self._threading.Thread(target=self._copy, args=(proc.stdout,), daemon=True)
+        self._t = threading.Thread(target=self._copy, args=(proc.stdout,), daemon=True)
         self._t.start()
 
     def line(self, text: str) -> None:

@@ -303,7 +303,7 @@ def profile_column(result) -> int:
 def waviness_of(result):
     """The waviness (surface.waviness) of the profile along Y at profile_column, um
     (computed once a result)."""
-    if "_waviness" in getattr(result, "__dict__", {}):
+    if hasattr(result, "_waviness"):
         return result._waviness
     from .surface import waviness
     s = result.cfg["surface"]
@@ -312,10 +312,7 @@ def waviness_of(result):
         w = waviness(z_um, result.si["dy_m"] * 1e3, s["lambda_c_mm"], s["lambda_f_mm"])
     except ValueError:
         w = None  # a workpiece shorter than the long cut-off has no waviness figure
-    try:
-        result._waviness = w
-    except AttributeError:
-        pass
+    result._waviness = w
     return w
 
 

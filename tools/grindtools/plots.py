@@ -248,11 +248,14 @@ class Painter:
     file to write, finish() waits for every one and raises OSError with the child's message
     if one failed.  The child dies with the parent (PR_SET_PDEATHSIG) and is killed by
     close() when the parent is interrupted; it writes nothing but the files it is given.
-    Where fork is not available or fails, it draws in the caller's process instead."""
+    With fork=False, or where fork is not available or fails, it draws in the caller's
+    process instead."""
 
-    def __init__(self):
+    def __init__(self, fork: bool = True):
         self.pid = 0
         self._jobs = 0
+        if not fork:
+            return
         try:
             r1, w1 = os.pipe()
             r2, w2 = os.pipe()
@@ -292,13 +295,6 @@ class Painter:
             except OSError as e:   # the child is gone: finish() says so
                 self._send_error.append(e)
                 return
-
-    @classmethod
-    def here(cls) -> "Painter":
-        """A painter that draws in the caller's process (no fork)."""
-        p = cls.__new__(cls)
-        p.pid, p._jobs = 0, 0
-        return p
 
     def submit(self, path: Path, prepared: dict) -> None:
         if not self.pid:
