@@ -233,27 +233,58 @@ def test_no_pictures_writes_every_other_file(tmp_path):
     assert {"forces.csv", "summary.json", "surface.gsf", "surface.x3p"} <= names, names
 
 
-def test_the_picture_process_draws_every_picture_and_says_when_it_cannot(tmp_path):
-    # plots.Painter: the pictures drawn in a forked process equal, pixel for pixel, the
-    # same pictures drawn in this one; a file it cannot write is an OSError here, naming
-    # the file, and the process is gone afterwards
+def _children_of(pid: int) -> set[int]:
+    kids = set()
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    stat = f.read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                kids.add(int(d))
+    return kids
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_the_picture_processes_draw_every_picture_and_say_when_they_cannot(tmp_path, workers):
+    # plots.Painter: the pictures drawn in the forked painters (with two, each takes every
+    # other picture) equal, pixel for pixel, the same pictures drawn in this process; a
+    # file a painter cannot write is an OSError here naming the file, whichever painter
+    # had it; and every painter is gone afterwards
+    import time
     import numpy as np
     from matplotlib.image import imread
     from grindtools import plots
     h = np.zeros((20, 3000))
     h[5:15, :] = -1e-5 * (1 + 0.1 * np.sin(np.arange(3000) / 50.0))
-    prep = plots.prepare_surface(h, 1e-3, 1e-5, "test")
-    with plots.Painter() as p:
+    preps = [plots.prepare_surface(h, 1e-3, 1e-5, "test"),
+             plots.prepare_render(h, 1e-3, 1e-5, "test"),
+             plots.prepare_surface(h * 2, 1e-3, 1e-5, "twice")]
+    with plots.Painter(workers=workers) as p:
         assert p.pid > 0
-        p.submit(tmp_path / "forked.png", prep)
+        for i, prep in enumerate(preps):
+            p.submit(tmp_path / f"forked{i}.png", prep)
         p.finish()
-    plots.draw(tmp_path / "here.png", prep)
-    assert np.array_equal(imread(tmp_path / "forked.png"), imread(tmp_path / "here.png"))
-    with plots.Painter() as p:
-        pid = p.pid
-        p.submit(tmp_path / "missing" / "x.png", prep)
-        with pytest.raises(OSError) as e:
-            p.finish()
-    assert "missing/x.png" in str(e.value)
-    with pytest.raises(ChildProcessError):
-        os.waitpid(pid, os.WNOHANG)
+    for i, prep in enumerate(preps):
+        plots.draw(tmp_path / f"here{i}.png", prep)
+        assert np.array_equal(imread(tmp_path / f"forked{i}.png"), imread(tmp_path / f"here{i}.png"))
+    for bad in range(2):          # the first painter's picture, then the second's
+        with plots.Painter(workers=workers) as p:
+            pid = p.pid
+            for i in range(2):
+                p.submit(tmp_path / ("missing" if i == bad else ".") / f"x{i}.png", preps[0])
+            second = set()
+            deadline = time.monotonic() + 30
+            while workers == 2 and not second and time.monotonic() < deadline:
+                second = _children_of(pid)
+                time.sleep(0.01)
+            assert len(second) == workers - 1
+            with pytest.raises(OSError) as e:
+                p.finish()
+        assert f"missing/x{bad}.png" in str(e.value)
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
+        for g in second:
+            assert not os.path.exists(f"/proc/{g}"), "the second painter outlived the first"

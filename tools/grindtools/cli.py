@@ -118,7 +118,7 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
     summary.json (with the ISO 25178 height parameters of the ground region added to
     summ), surface.gsf, surface.x3p, waviness.csv and the pictures (surface, shaded
     relief, forces, waviness); label is added to the pictures' titles.  The pictures are
-    drawn by painter (plots.Painter: a forked process, while this one writes the files),
+    drawn by painter (plots.Painter: forked processes, while this one writes the files),
     or here when it is None."""
     import threading
     from . import outputs, plots
@@ -126,17 +126,20 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
     w = outputs.waviness_of(res)
     if pictures:
         painter = painter or plots.Painter(fork=False)
+        zr = plots.reduced(res.heights_m)    # the picture's grid, once for both
         painter.submit(tmp / "surface_render.png", plots.prepare_render(
-            res.heights_m, dx, dy, "ground surface, shaded relief" + label))
+            res.heights_m, dx, dy, "ground surface, shaded relief" + label, zr))
         painter.submit(tmp / "surface.png", plots.prepare_surface(
             res.heights_m, dx, dy, "ground surface (height relative to the original top face)"
-            + label))
-        painter.submit(tmp / "forces.png", plots.prepare_forces(
-            res.records, "process-frame forces (normal Fn, tangential Ft)" + label,
-            cfg["view"]["lowpass_hz"]))
+            + label, zr))
+        # the waviness before the forces: the two painters take turns (render, surface,
+        # waviness, forces), and this order balances their work
         if w is not None:
             painter.submit(tmp / "waviness.png", plots.prepare_waviness(
                 w, summ["waviness"]["profile_x_mm"], "waviness profile along Y" + label))
+        painter.submit(tmp / "forces.png", plots.prepare_forces(
+            res.records, "process-frame forces (normal Fn, tangential Ft)" + label,
+            cfg["view"]["lowpass_hz"]))
     # surface.x3p (zlib) and forces.csv (the library's formatting) let go of the
     # interpreter: each is written by a thread while this one writes the rest
     failed: list[BaseException] = []
@@ -187,8 +190,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from . import motion
         return motion.cmd_sim_motion(args, cfg)
     from . import plots
-    # the pictures' process first: it imports matplotlib while the simulation runs
-    with plots.Painter(fork=not args.no_pictures) as painter:
+    # the pictures' process (forked by _main, or here): it imports matplotlib while the
+    # configuration is read and the simulation runs
+    painter = getattr(args, "painter", None)
+    if args.no_pictures and painter is not None:
+        painter.close()
+        painter = None
+    with painter or plots.Painter(fork=not args.no_pictures) as painter:
         t0 = time.perf_counter()
         res = sim.run(cfg, progress=False if args.quiet else None)
         wall = time.perf_counter() - t0
@@ -253,7 +261,29 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def _early_painter(argv: list[str]):
+    """The picture process of a ./grind sim, forked before the subcommands load and the
+    configuration is read: matplotlib's import (half a second here) then overlaps all of
+    that and the simulation, not only the simulation.  argv is only glanced at (the
+    parser decides later; cmd_sim closes a painter it does not need)."""
+    if not argv or argv[0] != "sim" or any(
+            a in ("-h", "--help", "--no-pictures", "--table1-campaign") or
+            a.startswith("--motion") for a in argv[1:]):
+        return None
+    from . import plots
+    return plots.Painter()
+
+
 def _main(argv: list[str] | None) -> int:
+    painter = _early_painter(sys.argv[1:] if argv is None else list(argv))
+    try:
+        return _run(argv, painter)
+    finally:
+        if painter is not None:
+            painter.close()   # a painter cmd_sim did not finish (an error, an interrupt)
+
+
+def _run(argv: list[str] | None, painter) -> int:
     ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
     sub = ap.add_subparsers(dest="command", required=True)
     _sim_parser(sub)
@@ -275,6 +305,7 @@ def _main(argv: list[str] | None) -> int:
     from . import sweep
     sweep.register(sub)
     args = ap.parse_args(argv)
+    args.painter = painter
     try:
         return args.func(args)
     except cfgmod.ConfigError as e:

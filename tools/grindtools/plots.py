@@ -4,9 +4,10 @@ Each picture is made in two parts: prepare_* reduces the run's data (numpy, in t
 process) to what the picture can show -- the surface to at most PICTURE_COLS columns, the
 force series to a min/max envelope per pixel column -- and draw_* draws that with
 matplotlib.  The files (surface.gsf, surface.x3p, forces.csv) keep the full resolution.
-Painter draws in a forked process that imports matplotlib while the simulation runs, so
-that a ./grind sim pays neither the import nor the drawing on its own critical path; the
-*_png functions draw in the caller's process, for everyone else.
+Painter draws in forked processes (two where there are two CPUs) that import matplotlib
+while the simulation runs, so that a ./grind sim pays the import beside its own work and
+draws its pictures side by side; the *_png functions draw in the caller's process, for
+everyone else.
 
 matplotlib is used through its object API (Figure, FigureCanvasAgg) without pyplot, and
 the layout is fixed (no tight_layout, which draws every figure twice to measure it).
@@ -69,40 +70,48 @@ def envelope(t: np.ndarray, v: np.ndarray, bins: int = ENVELOPE_COLS) -> tuple[n
 
 # ---- prepare: numpy, small results ------------------------------------------------------
 
-def prepare_surface(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> dict:
-    """Height map in um relative to the original top face: Y (feed) across, X (traverse) up."""
+def prepare_surface(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str,
+                    zr_m: np.ndarray | None = None) -> dict:
+    """Height map in um relative to the original top face: Y (feed) across, X (traverse) up.
+    zr_m: reduced(heights_m), when the caller has it (prepare_render uses it too)."""
     nx, ny = heights_m.shape
-    return {"kind": "surface", "z_um": reduced(heights_m) * 1e6,
+    zr_m = reduced(heights_m) if zr_m is None else zr_m
+    return {"kind": "surface", "z_um": zr_m * 1e6,
             "lo": float(heights_m.min() * 1e6), "hi": float(heights_m.max() * 1e6),
             "extent": (0, _shown_ny(ny) * dy_m * 1e3, 0, nx * dx_m * 1e3), "title": title}
 
 
-def prepare_render(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> dict:
+def prepare_render(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str,
+                   zr_m: np.ndarray | None = None) -> dict:
     """A shaded relief of the surface's deviation from its mean plane, as the eye sees
-    waviness under raking light on the real part (the paper's Fig. 6)."""
+    waviness under raking light on the real part (the paper's Fig. 6).  zr_m:
+    reduced(heights_m), when the caller has it."""
     nx, ny = heights_m.shape
     width_m = nx * dx_m
     if nx < 2:   # a strip one column wide (./grind gap's): shade it as two equal columns
         heights_m = np.repeat(heights_m, 2, axis=0)
         dx_m = width_m / 2
         nx = 2
+        zr_m = None
     # remove the best plane so that the relief shows waviness, not the infeed: the least
     # squares plane over the full regular grid in closed form (x and y are uncorrelated
-    # there, so each slope is its own covariance ratio), then the picture's reduced grid
+    # there, so each slope is its own covariance ratio), then the picture's reduced grid;
+    # in metres over the full grid (one pass each), um from there
     x = (np.arange(nx) - (nx - 1) / 2) * dx_m
     y = (np.arange(ny) - (ny - 1) / 2) * dy_m
-    z = heights_m * 1e6
-    zm = z.mean()
-    bx = (z.mean(axis=1) @ x) / (x @ x) if nx > 1 else 0.0
-    by = (z.mean(axis=0) @ y) / (y @ y) if ny > 1 else 0.0
-    # the full grid's extremes of the deviation, one row of the plane at a time
-    plane_x = zm + bx * x
-    by_y = by * y
+    zm = float(heights_m.mean()) * 1e6
+    bx = float(heights_m.mean(axis=1) @ x) * 1e6 / (x @ x) if nx > 1 else 0.0
+    by = float(heights_m.mean(axis=0) @ y) * 1e6 / (y @ y) if ny > 1 else 0.0
+    # the full grid's extremes of the deviation, one row of the plane at a time (in
+    # metres: small temporaries that stay in the cache)
+    plane_x = (zm + bx * x) * 1e-6
+    by_y = by * 1e-6 * y
     dmin, dmax = np.inf, -np.inf
     for i in range(nx):
-        r = z[i] - plane_x[i] - by_y
-        dmin, dmax = min(dmin, float(r.min())), max(dmax, float(r.max()))
-    zr = reduced(z)
+        r = heights_m[i] - by_y
+        dmin, dmax = min(dmin, float(r.min()) - plane_x[i]), max(dmax, float(r.max()) - plane_x[i])
+    dmin, dmax = dmin * 1e6, dmax * 1e6
+    zr = (reduced(heights_m) if zr_m is None else zr_m) * 1e6
     yr = reduced(y[None, :])[0]
     dev = zr - (zm + bx * x[:, None] + by * yr[None, :])
     dyr = dy_m * _shown_ny(ny) / zr.shape[1]
@@ -143,6 +152,13 @@ def _figure(size):
     return fig
 
 
+def _title(ax, text: str) -> None:
+    """The axes' title where matplotlib would put it over axes with nothing above them
+    (y = 1, the default pad), given: left to itself it measures every tick label's box to
+    find that place, at each draw (a third of a picture's time)."""
+    ax.set_title(text, y=1.0)
+
+
 def draw(path: Path, p: dict) -> None:
     """Draws a prepared picture p into path (PNG)."""
     kind = p["kind"]
@@ -155,7 +171,7 @@ def draw(path: Path, p: dict) -> None:
                        vmax=p["hi"])
         ax.set_xlabel("Y, table feed (mm)")
         ax.set_ylabel("X, traverse (mm)")
-        ax.set_title(p["title"])
+        _title(ax, p["title"])
         fig.colorbar(im, cax=cax, label="height (um)")
     elif kind == "render":
         from matplotlib import colormaps
@@ -170,7 +186,7 @@ def draw(path: Path, p: dict) -> None:
                   extent=p["extent"])
         ax.set_xlabel("Y, table feed (mm)")
         ax.set_ylabel("X, traverse (mm)")
-        ax.set_title(p["title"])
+        _title(ax, p["title"])
     elif kind == "forces":
         fig = _figure((10, 6))
         a1 = fig.add_axes((0.075, 0.52, 0.905, 0.42))
@@ -182,7 +198,7 @@ def draw(path: Path, p: dict) -> None:
         a1.plot(*L["ft_lowpass_N"], color="C1", lw=1.1, label=f"Ft {hz:g} Hz low-pass")
         a1.set_ylabel("force (N)")
         a1.legend(loc="upper right", fontsize=8, ncol=2)
-        a1.set_title(p["title"])
+        _title(a1, p["title"])
         a1.tick_params(labelbottom=False)
         a2.plot(*L["mrr"], color="C2", lw=1.0)
         a2.set_ylabel("MRR (mm^3/s)")
@@ -193,7 +209,7 @@ def draw(path: Path, p: dict) -> None:
         ax.plot(p["position"], p["profile"], color="C3", lw=0.9)
         ax.set_xlabel("Y, table feed (mm)")
         ax.set_ylabel("waviness (um)")
-        ax.set_title(p["title"])
+        _title(ax, p["title"])
         ax.grid(alpha=0.3)
     else:
         raise ValueError(f"unknown picture {kind!r}")
@@ -222,8 +238,10 @@ def waviness_png(path: Path, w, x_mm: float, title: str) -> None:
 # ---- in a forked process ----------------------------------------------------------------
 
 def _send(fd: int, obj) -> None:
+    """obj pickled down fd, its length first; a message under PIPE_BUF goes in one write,
+    which a pipe keeps whole when two processes write to it (the painters' replies)."""
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    os.write(fd, struct.pack("<Q", len(data)))
+    data = struct.pack("<Q", len(data)) + data
     view = memoryview(data)
     while view:
         view = view[os.write(fd, view):]
@@ -242,57 +260,73 @@ def _recv(fd: int):
     return pickle.loads(exact(n))
 
 
-class Painter:
-    """Draws pictures in a forked child: started before the simulation, it imports
-    matplotlib while the parent computes; submit() hands it a prepared picture and the
-    file to write, finish() waits for every one and raises OSError with the child's message
-    if one failed.  The child dies with the parent (PR_SET_PDEATHSIG) and is killed by
-    close() when the parent is interrupted; it writes nothing but the files it is given.
-    With fork=False, or where fork is not available or fails, it draws in the caller's
-    process instead."""
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
-    def __init__(self, fork: bool = True):
+
+class Painter:
+    """Draws pictures in forked processes: started before the simulation, the first
+    imports matplotlib while the parent computes, then forks a second (where there are two
+    CPUs) that has it imported too; submit() hands the next picture to them in turn, each
+    down its own pipe, finish() waits for every one and raises OSError with the message of
+    the first that failed.  The painters die with their parent (PR_SET_PDEATHSIG) and are
+    killed by close() when the parent is interrupted; they write nothing but the files
+    they are given.  With fork=False, or where fork is not available or fails, it draws in
+    the caller's process instead."""
+
+    def __init__(self, fork: bool = True, workers: int | None = None):
         self.pid = 0
         self._jobs = 0
         if not fork:
             return
+        n = max(1, min(2, _cpus() if workers is None else workers))
         try:
-            r1, w1 = os.pipe()
+            jobs = [os.pipe() for _ in range(n)]
             r2, w2 = os.pipe()
             sys.stdout.flush()
             sys.stderr.flush()
             pid = os.fork()
         except (OSError, AttributeError):
             return
-        if pid == 0:          # the child
-            os.close(w1)
+        if pid == 0:          # the first painter
+            for _, w in jobs:
+                os.close(w)
             os.close(r2)
             code = 0
             try:
-                _child(r1, w2)
+                _painter([r for r, _ in jobs], w2)
             except BaseException:
                 code = 1
             os._exit(code)
-        os.close(r1)
+        for r, _ in jobs:
+            os.close(r)
         os.close(w2)
-        self.pid, self._to, self._from = pid, w1, r2
-        # the jobs go down the pipe from a thread: a picture's data is larger than the
-        # pipe holds, and the caller must not wait for the child to take it
+        self.pid, self._from = pid, r2
+        self._to = [w for _, w in jobs]
+        # the jobs go down the pipes from threads, one a painter: a picture's data is
+        # larger than a pipe holds, and neither the caller nor the other painter may wait
+        # for a painter to take it
         import queue
         import threading
-        self._q: queue.Queue = queue.Queue()
+        self._q = [queue.Queue() for _ in self._to]
         self._send_error: list[BaseException] = []
-        self._sender = threading.Thread(target=self._send_all, name="painter", daemon=True)
-        self._sender.start()
+        self._senders = [threading.Thread(target=self._send_all, args=(fd, q),
+                                          name="painter", daemon=True)
+                         for fd, q in zip(self._to, self._q)]
+        for t in self._senders:
+            t.start()
 
-    def _send_all(self) -> None:
+    def _send_all(self, fd: int, q) -> None:
         while True:
-            msg = self._q.get()
+            msg = q.get()
             if msg is None:
                 return
             try:
-                _send(self._to, msg)
-            except OSError as e:   # the child is gone: finish() says so
+                _send(fd, msg)
+            except OSError as e:   # the painter is gone: finish() says so
                 self._send_error.append(e)
                 return
 
@@ -300,7 +334,7 @@ class Painter:
         if not self.pid:
             draw(path, prepared)
             return
-        self._q.put(("draw", str(path), prepared))
+        self._q[self._jobs % len(self._q)].put(("draw", str(path), prepared))
         self._jobs += 1
 
     def finish(self) -> None:
@@ -308,8 +342,9 @@ class Painter:
         if not self.pid:
             return
         try:
-            self._q.put(("done",))
-            self._q.put(None)
+            for q in self._q:
+                q.put(("done",))
+                q.put(None)
             errors = []
             for _ in range(self._jobs):
                 ok, msg = _recv(self._from)
@@ -322,18 +357,21 @@ class Painter:
             raise OSError(errors[0])
 
     def close(self) -> None:
-        """Stops the child if it still runs (an interrupt, an error before finish)."""
+        """Stops the painters if they still run (an interrupt, an error before finish):
+        the first is killed, the second dies with it."""
         if self.pid:
             try:
                 os.kill(self.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-            self._q.put(None)
+            for q in self._q:
+                q.put(None)
             self._reap()
 
     def _reap(self) -> None:
-        self._sender.join(5)
-        for fd in (self._to, self._from):
+        for t in self._senders:   # done, or failed on a killed painter's pipe (EPIPE)
+            t.join(5)
+        for fd in self._to + [self._from]:
             try:
                 os.close(fd)
             except OSError:
@@ -351,31 +389,70 @@ class Painter:
         self.close()
 
 
-def _child(rfd: int, wfd: int) -> None:
-    """The painter's loop: matplotlib imported at once, then each job drawn."""
+def _die_with_parent() -> None:
     try:
         import ctypes
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG: die with the parent
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
+
+
+def _painter(rfds: list[int], wfd: int) -> None:
+    """The first painter: matplotlib imported at once, a warm-up while no picture is
+    waiting, then the second painter forked (it inherits all that) for the second pipe,
+    and each one's jobs drawn, the replies down wfd."""
+    _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent handles Ctrl-C, then kills us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGHUP, signal.SIG_DFL)
     import gc
     gc.disable()          # a short-lived drawer: matplotlib's many small objects, no cycles to
     import io             # collect before it exits
-    # while the parent simulates: import matplotlib and draw a small figure with the
-    # pictures' furniture (text, ticks, an image, a colour bar), so that the fonts and the
-    # caches are loaded before the first real picture
-    fig = _figure((2, 1.5))
-    ax = fig.add_axes((0.2, 0.2, 0.6, 0.6))
-    im = ax.imshow(np.zeros((2, 2)), aspect="auto", cmap="viridis")
-    fig.colorbar(im, ax=ax, label="um")
-    ax.plot([0, 1], [0, 1])
-    ax.set_title("warm-up")
-    ax.set_xlabel("Y (mm)")
+    # while the parent simulates: import matplotlib, and if no picture is waiting yet,
+    # draw a small figure with the pictures' furniture (text, ticks, an image, a colour
+    # bar), so that the fonts and the caches are loaded before the first real picture (if
+    # one is waiting, that picture loads them: the warm-up would only add its own drawing)
+    _figure((2, 1.5))
     from matplotlib.colors import LightSource  # noqa: F401
-    fig.savefig(io.BytesIO(), format="png")
+    import select
+    if not select.select(rfds, [], [], 0)[0]:
+        fig = _figure((2, 1.5))
+        ax = fig.add_axes((0.2, 0.2, 0.6, 0.6))
+        im = ax.imshow(np.zeros((2, 2)), aspect="auto", cmap="viridis")
+        fig.colorbar(im, ax=ax, label="um")
+        ax.plot([0, 1], [0, 1])
+        ax.set_title("warm-up")
+        ax.set_xlabel("Y (mm)")
+        fig.savefig(io.BytesIO(), format="png")
+    second = 0
+    if len(rfds) > 1:
+        try:
+            second = os.fork()
+        except OSError:
+            second = -1
+        if second == 0:
+            code = 0
+            try:
+                _die_with_parent()
+                os.close(rfds[0])
+                _draw_jobs(rfds[1], wfd)
+            except BaseException:
+                code = 1
+            os._exit(code)
+    try:
+        if second < 0:   # no second painter: this one takes its jobs too
+            _draw_jobs(rfds[0], wfd)
+            _draw_jobs(rfds[1], wfd)
+        else:
+            if second:
+                os.close(rfds[1])
+            _draw_jobs(rfds[0], wfd)
+    finally:
+        if second > 0:
+            os.waitpid(second, 0)
+
+
+def _draw_jobs(rfd: int, wfd: int) -> None:
     while True:
         msg = _recv(rfd)
         if msg[0] == "done":
@@ -385,4 +462,4 @@ def _child(rfd: int, wfd: int) -> None:
             draw(Path(path), prepared)
             _send(wfd, (True, ""))
         except Exception as e:   # a full disk, a read-only folder: said by the parent
-            _send(wfd, (False, f"{path}: {e}"))
+            _send(wfd, (False, f"{path}: {e}"[:2000]))
