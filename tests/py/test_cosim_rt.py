@@ -140,7 +140,9 @@ def test_sigkill_of_one_daemon_ends_the_other_in_the_safe_state(tmp_path, victim
     # period (1 ms) and a wake-up's lateness
     assert st["rt_hold_periods"] is None and st["rt_hold_ms"] == HOLD_MS, st
     assert HOLD_MS < st["rt_peer_silence_ms"] <= 50.0, st
-    assert HOLD_MS - 1 <= st["rt_detect_periods"] <= 50, st
+    # in periods: one a millisecond, less those a late wake-up skipped (no catch-up
+    # burst, gd_rt_wait) -- a loaded VM skips some
+    assert HOLD_MS - 1 - st["rt_periods_skipped"] <= st["rt_detect_periods"] <= 50, st
     assert st["late"] >= st["rt_detect_periods"] - 1
     assert st["step"] < out["total"] - 1           # stopped mid-run, not at the end
     if survivor == "grind-dynamicsd":              # the safe state entered once, and counted
