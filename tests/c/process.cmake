@@ -14,6 +14,7 @@ set(GRIND_PROCESS_TESTS
   programme   # pass kinematics, grind_pass_run records
   checkpoint  # write, read back, resume bit for bit; damaged files refused
   runconf     # the run configuration file: lines, hash, numbers, model, passes, structure
+  table       # CSV tables: every value as printf writes it (%.Ng, %lld, nan, inf)
 )
 
 foreach(name ${GRIND_PROCESS_TESTS})
