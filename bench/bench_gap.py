@@ -29,8 +29,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--keep", default=None, help="keep the datasets and results here")
     args = ap.parse_args()
+    # one core, before numpy loads: the BLAS threads it starts keep the affinity they are
+    # born with (set after the import, they used the second core: user time > wall time)
+    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     from grindtools.gap import make, run
-    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})   # one core
     base = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-gap-"))
     print(f"{'dataset':28s} {'wall s':>8s} {'sims':>6s}  verdict (hidden)")
     for i, (label, effect, params, op) in enumerate(CASES):
