@@ -8,7 +8,8 @@ bound of the peak: not all of them are alive at once), from the code that holds 
 - the z-buffer in the library, float32: 4 B a cell (grind_model_make refuses more than
   grid.max_grid_bytes on its own, libgrind/src/model.c);
 - the surfaces in Python, float64: the initial heights (a waviness), the stroke's surface
-  before and after (sim.run, stroke_surface) and the result's: 3 x 8 B a cell, plus the
+  before and after (sim.run, stroke_surface; the last stroke's after is the result's):
+  3 x 8 B a cell, plus the
   two largest transients of writing the outputs (the heights in um and their deviation
   from the plane: plots.surface_render_png, outputs.level_rows): 2 x 8 B a cell;
 - the records: one stroke's rows from the library (native.REC_COLS float64, the longest

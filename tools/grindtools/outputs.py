@@ -161,7 +161,7 @@ def write_gsf(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title
     pad = 4 - (len(header) % 4)
     with path.open("wb") as f:
         f.write(header + b"\0" * pad)
-        f.write(np.ascontiguousarray(heights_m, dtype="<f4").tobytes())
+        f.write(np.ascontiguousarray(heights_m, dtype="<f4"))   # its buffer: no copy
 
 
 def read_gsf(path: Path) -> tuple[dict[str, str], np.ndarray]:

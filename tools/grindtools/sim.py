@@ -244,7 +244,8 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
         if bar:
             bar.close()
     st = proc.state
-    res = Result(cfg, si, tau, ratio, recorder.records(), recorder.passes, proc.heights(),
+    # the heights after the last stroke and its return are the result's (no copy more)
+    res = Result(cfg, si, tau, ratio, recorder.records(), recorder.passes, after,
                  proc.removed_volume_m3(), list(st.warnings), info["return_time_s"])
     res.memory_estimate = need
     res.structure = structure_of(cfg, loop.dyn_handle)
