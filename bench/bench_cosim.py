@@ -303,7 +303,7 @@ def realtime(build: Path, seconds: float, period_us: int, hold_ms: float | None,
         s = st.get(name) or {}
         g = s.get
         daemons[name] = {
-            "state": g("state"), "periods": g("rt_periods"),
+            "state": g("state"), "periods": g("rt_periods"), "samples": g("rt_samples"),
             "latency_p50_us": g("rt_latency_p50_us"), "latency_p99_us": g("rt_latency_p99_us"),
             "latency_max_us": g("rt_latency_max_us"), "deadline_misses": g("deadline_misses"),
             "deadlines_skipped": g("rt_periods_skipped"), "lost": g("lost"), "late": g("late"),
@@ -311,7 +311,11 @@ def realtime(build: Path, seconds: float, period_us: int, hold_ms: float | None,
             "rx_bad_step": g("rx_bad_step"),
             "rx_bad": (g("rx_bad_decode") or 0) + (g("rx_bad_value") or 0),
             "steps_per_period": g("rt_steps_per_period"), "steps_cut": g("rt_steps_cut"),
-            "misses_recount_agrees": g("rt_misses_recounted_from_samples") == g("deadline_misses"),
+            # the samples are capped (processd keeps 600,000: it does not know the run's
+            # length, and the loop allocates nothing): the recount covers the kept ones
+            "samples_capped": (g("rt_samples") or 0) < (g("rt_periods") or 0),
+            "misses_recount_agrees": (g("rt_samples") or 0) < (g("rt_periods") or 0)
+            or g("rt_misses_recounted_from_samples") == g("deadline_misses"),
             "p50_over_bare": ratio(g("rt_latency_p50_us"), b["latency_p50_us"]),
             "p99_over_bare": ratio(g("rt_latency_p99_us"), b["latency_p99_us"]),
             "max_over_bare": ratio(g("rt_latency_max_us"), b["latency_max_us"]),
@@ -401,6 +405,10 @@ def print_realtime(rt: dict) -> None:
     for name, s in d.items():
         if not s["misses_recount_agrees"]:
             print(f"  warning: {name}: deadline misses disagree with its latency samples")
+        if s["samples_capped"]:
+            print(f"  note: {name} kept latency samples for its first {s['samples']} of "
+                  f"{s['periods']} wake-ups: its p50 and p99 are theirs; the misses, the "
+                  "histogram and the max count every one")
 
 
 # ---- main -------------------------------------------------------------------------------
