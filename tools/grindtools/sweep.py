@@ -470,6 +470,12 @@ def run_point(name: str, argv: list[str]) -> dict:
             sub = ap.add_subparsers(dest="command", required=True)
             cli._sim_parser(sub)
             args = ap.parse_args(["sim", *argv])
+            # the pictures drawn here, not by forked painters: the workers already keep
+            # every core busy with points, a painter would import matplotlib again for
+            # each point (0.6-0.8 s of CPU) where this process imports it once, and a
+            # worker has threads, which a fork does not take along
+            from . import plots
+            args.painter = plots.Painter(fork=False)
             args.func(args)
         except (cfgmod.ConfigError, RuntimeError) as e:   # refusals: their own message
             return {"name": name, "ok": False, "error": str(e),
