@@ -64,6 +64,15 @@ SKIP_TIMING_IF_SANITIZED = pytest.mark.skipif(
     SANITIZED, reason="wall-clock timing: the sanitized build is several times slower "
                       "(./grind test --sanitize; its lockstep tests cover the same code)")
 
+# Tests of a process's memory peak, skipped there too: AddressSanitizer's shadow memory,
+# redzones and quarantine add about half again to a run's resident set (the whole
+# sanitized suite, 2026-12-17: both cases of test_outputs' memory test over 1.2 x their
+# estimate, the step-heavy one at 319 MB against 222 MB; the normal build's peaks stay
+# within it).
+SKIP_MEMORY_IF_SANITIZED = pytest.mark.skipif(
+    SANITIZED, reason="memory peak: the sanitized build's runtime adds its own (shadow "
+                      "memory, quarantine) to every allocation")
+
 
 def sub_env(**extra: str) -> dict[str, str]:
     """A subprocess's minimal environment: the tools on PYTHONPATH, /usr/bin:/bin, and

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import grind_cli, sub_env
+from conftest import SKIP_MEMORY_IF_SANITIZED, grind_cli, sub_env
 
 SHORT = ["--set", "workpiece.length_mm=8", "--set", "workpiece.width_mm=57", "--quiet"]
 
@@ -131,6 +131,7 @@ print(json.dumps({"rc": rc, "maxrss": int(hwm) * 1024}))
     # step-heavy: a 57 x 30 mm workpiece at dt = 3 us (about 160,000 steps)
     ["--set", "workpiece.width_mm=57", "--set", "workpiece.length_mm=30", "--dt-s", "3e-6"],
 ], ids=["cells", "steps"])
+@SKIP_MEMORY_IF_SANITIZED
 def test_the_run_stays_within_its_memory_estimate(tmp_path, case):
     # The estimate (tools/grindtools/memory.py: every buffer of the run, summed) is in
     # summary.json; the process's measured peak (VmHWM) stays within 1.2 x of it, and
