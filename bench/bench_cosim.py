@@ -302,6 +302,9 @@ def realtime(build: Path, seconds: float, period_us: int, hold_ms: float | None,
     for name in DAEMONS:
         s = st.get(name) or {}
         g = s.get
+        # the latency samples may be capped (processd keeps 600,000: it does not know
+        # the run's length, and its loop allocates nothing)
+        capped = (g("rt_samples") or 0) < (g("rt_periods") or 0)
         daemons[name] = {
             "state": g("state"), "periods": g("rt_periods"), "samples": g("rt_samples"),
             "latency_p50_us": g("rt_latency_p50_us"), "latency_p99_us": g("rt_latency_p99_us"),
@@ -311,10 +314,8 @@ def realtime(build: Path, seconds: float, period_us: int, hold_ms: float | None,
             "rx_bad_step": g("rx_bad_step"),
             "rx_bad": (g("rx_bad_decode") or 0) + (g("rx_bad_value") or 0),
             "steps_per_period": g("rt_steps_per_period"), "steps_cut": g("rt_steps_cut"),
-            # the samples are capped (processd keeps 600,000: it does not know the run's
-            # length, and the loop allocates nothing): the recount covers the kept ones
-            "samples_capped": (g("rt_samples") or 0) < (g("rt_periods") or 0),
-            "misses_recount_agrees": (g("rt_samples") or 0) < (g("rt_periods") or 0)
+            "samples_capped": capped,   # the recount covers the kept samples only
+            "misses_recount_agrees": capped
             or g("rt_misses_recounted_from_samples") == g("deadline_misses"),
             "p50_over_bare": ratio(g("rt_latency_p50_us"), b["latency_p50_us"]),
             "p99_over_bare": ratio(g("rt_latency_p99_us"), b["latency_p99_us"]),

@@ -12,7 +12,7 @@
 
 #include "internal.h"
 
-/* %.{digits}g of a finite non-zero v into p, byte for byte what glibc's printf writes, or
+/* %.{digits}g of a finite v into p, byte for byte what glibc's printf writes, or
  * -1 when this cannot decide it and printf must (then it is called: the reference, and the
  * only code for the rare cases).  printf converts the exact binary value with
  * multi-precision arithmetic, about 0.45 us a value here, most of a forces.csv's time;
@@ -98,7 +98,7 @@ static int put(char* p, double v, int integer, int digits) {
   if (isnan(v)) return (int)(memcpy(p, "nan", 3), 3);
   if (isinf(v)) return v > 0 ? (int)(memcpy(p, "inf", 3), 3) : (int)(memcpy(p, "-inf", 4), 4);
   if (integer && fabs(v) < 9.2e18) return snprintf(p, 40, "%lld", (long long)v);
-  int n = v != 0 ? fast_g(p, v, digits) : -1;
+  int n = fast_g(p, v, digits); /* -1 for 0, subnormals and other rare values */
   return n >= 0 ? n : snprintf(p, 40, "%.*g", digits, v);
 }
 

@@ -11,7 +11,7 @@ bound of the peak: not all of them are alive at once), from the code that holds 
   before and after (sim.run, stroke_surface; the last stroke's after is the result's):
   3 x 8 B a cell, plus the
   two largest transients of writing the outputs (the heights in um and their deviation
-  from the plane: plots.surface_render_png, outputs.level_rows): 2 x 8 B a cell;
+  from the plane: outputs.areal_parameters, level_rows): 2 x 8 B a cell;
 - the records: one stroke's rows from the library (native.REC_COLS float64, the longest
   stroke or return), the column_stack temporaries beside them (3 float64 columns), the
   recorder's rows (sim.COLUMNS float64, every output.record_every-th step) and the

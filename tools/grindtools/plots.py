@@ -231,10 +231,6 @@ def forces_png(path: Path, records: np.ndarray, title: str, lowpass_hz: float) -
     draw(path, prepare_forces(records, title, lowpass_hz))
 
 
-def waviness_png(path: Path, w, x_mm: float, title: str) -> None:
-    draw(path, prepare_waviness(w, x_mm, title))
-
-
 # ---- in a forked process ----------------------------------------------------------------
 
 def _send(fd: int, obj) -> None:
@@ -258,6 +254,17 @@ def _recv(fd: int):
         return bytes(buf)
     n, = struct.unpack("<Q", exact(8))
     return pickle.loads(exact(n))
+
+
+def _exit_after(fn, *args) -> None:
+    """In a forked child: runs fn(*args) and exits, 0 or 1 if it raised; never returns
+    (the child must not go back into the parent's code)."""
+    code = 0
+    try:
+        fn(*args)
+    except BaseException:
+        code = 1
+    os._exit(code)
 
 
 def _cpus() -> int:
@@ -295,12 +302,7 @@ class Painter:
             for _, w in jobs:
                 os.close(w)
             os.close(r2)
-            code = 0
-            try:
-                _painter([r for r, _ in jobs], w2)
-            except BaseException:
-                code = 1
-            os._exit(code)
+            _exit_after(_painter, [r for r, _ in jobs], w2)
         for r, _ in jobs:
             os.close(r)
         os.close(w2)
@@ -431,14 +433,8 @@ def _painter(rfds: list[int], wfd: int) -> None:
         except OSError:
             second = -1
         if second == 0:
-            code = 0
-            try:
-                _die_with_parent()
-                os.close(rfds[0])
-                _draw_jobs(rfds[1], wfd)
-            except BaseException:
-                code = 1
-            os._exit(code)
+            os.close(rfds[0])
+            _exit_after(_second_painter, rfds[1], wfd)
     try:
         if second < 0:   # no second painter: this one takes its jobs too
             _draw_jobs(rfds[0], wfd)
@@ -450,6 +446,11 @@ def _painter(rfds: list[int], wfd: int) -> None:
     finally:
         if second > 0:
             os.waitpid(second, 0)
+
+
+def _second_painter(rfd: int, wfd: int) -> None:
+    _die_with_parent()
+    _draw_jobs(rfd, wfd)
 
 
 def _draw_jobs(rfd: int, wfd: int) -> None:
