@@ -61,12 +61,16 @@ static int64_t write_span(gd_log* L, uint64_t from, uint64_t to, int* bad, int* 
   int64_t n = 0;
   while (from < to) {
     size_t at = (size_t)(from % L->cap);
-    rec r;
-    memcpy(&r, L->ring + at, sizeof r);
-    if (r.size == SKIP) {
+    /* the size first: a skip marker is only that word, and it may sit closer to the
+     * ring's end than a header's length (ASan saw the whole header read past it) */
+    uint32_t size;
+    memcpy(&size, L->ring + at, sizeof size);
+    if (size == SKIP) {
       from += L->cap - at;
       continue;
     }
+    rec r;
+    memcpy(&r, L->ring + at, sizeof r);
     n++;
     if (!*bad) {
       lcm_eventlog_event_t ev;

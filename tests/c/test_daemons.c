@@ -252,8 +252,10 @@ static void test_udpm_url(void) {
 /* ---- the daemons' event log ------------------------------------------------------- */
 
 /* Event i's payload: its length and bytes from i alone. */
+static size_t fixed_bytes = 0; /* non-zero: every event this long (log_roundtrip) */
+
 static size_t event_bytes(int i, unsigned char* b) {
-  size_t n = (size_t)((i * 2654435761u) % 2100u) + 1;
+  size_t n = fixed_bytes ? fixed_bytes : (size_t)((i * 2654435761u) % 2100u) + 1;
   for (size_t j = 0; j < n; j++) b[j] = (unsigned char)(i + 31 * j);
   return n;
 }
@@ -307,6 +309,13 @@ static void test_log(void) {
    * again and again, and still nothing is missing or out of order */
   log_roundtrip(60000, 64 << 10, &k);
   CHECK(k.log_waits > 0 && k.log_wait_max_ns > 0);
+  /* records of 1,024 bytes (1,000 of payload) in a ring of 9 of them and 8 bytes: the
+   * record after the ninth finds 8 bytes before the end and leaves its skip marker there,
+   * shorter than a record header, which the writer must not read past (the sanitized
+   * build reports a read beyond the ring) */
+  fixed_bytes = 1000;
+  log_roundtrip(20000, 9 * 1024 + 8, &k);
+  fixed_bytes = 0;
   /* a full disk: every event counted as not written, the cause named; 20,000 events
    * through a small ring must not block on a writer that cannot write */
   char err[300] = "";
