@@ -120,12 +120,26 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
     relief, forces, waviness); label is added to the pictures' titles.  The pictures are
     drawn by painter (plots.Painter: forked processes, while this one writes the files),
     or here when it is None."""
+    from . import outputs, plots
+    w = outputs.waviness_of(res)
+    painter = (painter or plots.Painter(fork=False)) if pictures else None
+    try:
+        _write_run_files(tmp, res, summ, cfg, label, w, painter)
+    except BaseException:
+        # the painters stop before anything else happens: the caller's staging folder
+        # (outputs.staged) is removed next, and a painter still writing into it would
+        # leave it half removed
+        if painter is not None:
+            painter.close()
+        raise
+
+
+def _write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str, w,
+                     painter) -> None:
     import threading
     from . import outputs, plots
     dx, dy = res.si["dx_m"], res.si["dy_m"]
-    w = outputs.waviness_of(res)
-    if pictures:
-        painter = painter or plots.Painter(fork=False)
+    if painter is not None:
         zr = plots.reduced(res.heights_m)    # the picture's grid, once for both
         painter.submit(tmp / "surface_render.png", plots.prepare_render(
             res.heights_m, dx, dy, "ground surface, shaded relief" + label, zr))
@@ -163,11 +177,19 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
         if w is not None:
             outputs.write_waviness_csv(tmp / "waviness.csv", w)
     finally:
+        # every writer joined, an interrupt or not: none may go on writing into tmp
+        stopped = None
         for t in threads:
-            t.join()
+            while t.is_alive():
+                try:
+                    t.join()
+                except KeyboardInterrupt as e:   # raised once they are all done
+                    stopped = stopped or e
+        if stopped is not None:
+            raise stopped
     if failed:
         raise failed[0]
-    if pictures:
+    if painter is not None:
         painter.finish()
 
 

@@ -303,6 +303,10 @@ class Painter:
                 os.close(w)
             os.close(r2)
             _exit_after(_painter, [r for r, _ in jobs], w2)
+        try:   # the painters' own process group (set on both sides: no race), which
+            os.setpgid(pid, pid)   # close() kills whole
+        except OSError:
+            pass
         for r, _ in jobs:
             os.close(r)
         os.close(w2)
@@ -360,15 +364,25 @@ class Painter:
 
     def close(self) -> None:
         """Stops the painters if they still run (an interrupt, an error before finish):
-        the first is killed, the second dies with it."""
+        their process group is killed, and close returns only when no painter is left
+        (the caller removes the folder they were writing into next)."""
         if self.pid:
+            group = self.pid
             try:
-                os.kill(self.pid, signal.SIGKILL)
+                os.killpg(group, signal.SIGKILL)
             except ProcessLookupError:
                 pass
             for q in self._q:
                 q.put(None)
             self._reap()
+            import time
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline:   # the second painter, reaped by init
+                try:
+                    os.killpg(group, 0)
+                except ProcessLookupError:
+                    break
+                time.sleep(0.001)
 
     def _reap(self) -> None:
         for t in self._senders:   # done, or failed on a killed painter's pipe (EPIPE)
@@ -403,6 +417,10 @@ def _painter(rfds: list[int], wfd: int) -> None:
     """The first painter: matplotlib imported at once, a warm-up while no picture is
     waiting, then the second painter forked (it inherits all that) for the second pipe,
     and each one's jobs drawn, the replies down wfd."""
+    try:
+        os.setpgid(0, 0)   # the painters' group (the parent sets it too)
+    except OSError:
+        pass
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent handles Ctrl-C, then kills us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
