@@ -14,6 +14,7 @@ apt_packages=(
   libeigen3-dev libsundials-dev libsuitesparse-dev
   liblcm-dev liblcm-bin libglib2.0-dev libsystemd-dev
   python3 python3-venv python3-dev iproute2
+  gnuplot-nox fonts-dejavu-core   # a run's pictures (tools/grindtools/plots.py)
   clang-14 libclang-rt-14-dev   # the fuzz targets (libFuzzer; tests/fuzz/README.md)
 )
 

@@ -134,8 +134,9 @@ print(json.dumps({"rc": rc, "maxrss": int(hwm) * 1024}))
 @SKIP_MEMORY_IF_SANITIZED
 def test_the_run_stays_within_its_memory_estimate(tmp_path, case):
     # The estimate (tools/grindtools/memory.py: every buffer of the run, summed) is in
-    # summary.json; the process's measured peak (VmHWM) stays within 1.2 x of it, and
-    # the estimate is no more than twice the peak (it refuses no run that would fit).
+    # summary.json; the process's measured peak (VmHWM) stays within 1.2 x of its part
+    # (the estimate less the pictures' gnuplots, held by tests/py/test_pictures.py), and
+    # that is no more than twice the peak (it refuses no run that would fit).
     import json
     import sys
     from conftest import ROOT
@@ -145,7 +146,9 @@ def test_the_run_stays_within_its_memory_estimate(tmp_path, case):
                        capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     peak = json.loads(r.stdout.strip().splitlines()[-1])["maxrss"]
-    est = json.loads((out / "summary.json").read_text())["memory_estimate_bytes"]
+    summ = json.loads((out / "summary.json").read_text())
+    est = summ["memory_estimate_bytes"] - summ["memory_estimate_pictures_bytes"]
+    assert summ["memory_estimate_pictures_bytes"] > 0
     assert peak <= 1.2 * est, (peak, est)
     assert est <= 2.0 * peak, (peak, est)
 
@@ -232,60 +235,3 @@ def test_no_pictures_writes_every_other_file(tmp_path):
     names = {p.name for p in out.iterdir()}
     assert not {n for n in names if n.endswith(".png")}, names
     assert {"forces.csv", "summary.json", "surface.gsf", "surface.x3p"} <= names, names
-
-
-def _children_of(pid: int) -> set[int]:
-    kids = set()
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    stat = f.read()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                kids.add(int(d))
-    return kids
-
-
-@pytest.mark.parametrize("workers", [1, 2])
-def test_the_picture_processes_draw_every_picture_and_say_when_they_cannot(tmp_path, workers):
-    # plots.Painter: the pictures drawn in the forked painters (with two, each takes every
-    # other picture) equal, pixel for pixel, the same pictures drawn in this process; a
-    # file a painter cannot write is an OSError here naming the file, whichever painter
-    # had it; and every painter is gone afterwards
-    import time
-    import numpy as np
-    from matplotlib.image import imread
-    from grindtools import plots
-    h = np.zeros((20, 3000))
-    h[5:15, :] = -1e-5 * (1 + 0.1 * np.sin(np.arange(3000) / 50.0))
-    preps = [plots.prepare_surface(h, 1e-3, 1e-5, "test"),
-             plots.prepare_render(h, 1e-3, 1e-5, "test"),
-             plots.prepare_surface(h * 2, 1e-3, 1e-5, "twice")]
-    with plots.Painter(workers=workers) as p:
-        assert p.pid > 0
-        for i, prep in enumerate(preps):
-            p.submit(tmp_path / f"forked{i}.png", prep)
-        p.finish()
-    for i, prep in enumerate(preps):
-        plots.draw(tmp_path / f"here{i}.png", prep)
-        assert np.array_equal(imread(tmp_path / f"forked{i}.png"), imread(tmp_path / f"here{i}.png"))
-    for bad in range(2):          # the first painter's picture, then the second's
-        with plots.Painter(workers=workers) as p:
-            pid = p.pid
-            for i in range(2):
-                p.submit(tmp_path / ("missing" if i == bad else ".") / f"x{i}.png", preps[0])
-            second = set()
-            deadline = time.monotonic() + 30
-            while workers == 2 and not second and time.monotonic() < deadline:
-                second = _children_of(pid)
-                time.sleep(0.01)
-            assert len(second) == workers - 1
-            with pytest.raises(OSError) as e:
-                p.finish()
-        assert f"missing/x{bad}.png" in str(e.value)
-        with pytest.raises(ChildProcessError):
-            os.waitpid(pid, os.WNOHANG)
-        for g in second:
-            assert not os.path.exists(f"/proc/{g}"), "the second painter outlived the first"

@@ -118,17 +118,17 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
     summary.json (with the ISO 25178 height parameters of the ground region added to
     summ), surface.gsf, surface.x3p, waviness.csv and the pictures (surface, shaded
     relief, forces, waviness); label is added to the pictures' titles.  The pictures are
-    drawn by painter (plots.Painter: forked processes, while this one writes the files),
-    or here when it is None."""
+    drawn by painter (plots.Painter: gnuplot processes, while this one writes the files),
+    or by one of its own when it is None."""
     from . import outputs, plots
     w = outputs.waviness_of(res)
-    painter = (painter or plots.Painter(fork=False)) if pictures else None
+    painter = (painter or plots.Painter()) if pictures else None
     try:
         _write_run_files(tmp, res, summ, cfg, label, w, painter)
     except BaseException:
-        # the painters stop before anything else happens: the caller's staging folder
-        # (outputs.staged) is removed next, and a painter still writing into it would
-        # leave it half removed
+        # the pictures' processes stop before anything else happens: the caller's staging
+        # folder (outputs.staged) is removed next, and a gnuplot still writing into it
+        # would leave it half removed
         if painter is not None:
             painter.close()
         raise
@@ -139,23 +139,9 @@ def _write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str,
     import threading
     from . import outputs, plots
     dx, dy = res.si["dx_m"], res.si["dy_m"]
-    if painter is not None:
-        zr = plots.reduced(res.heights_m)    # the picture's grid, once for both
-        painter.submit(tmp / "surface_render.png", plots.prepare_render(
-            res.heights_m, dx, dy, "ground surface, shaded relief" + label, zr))
-        painter.submit(tmp / "surface.png", plots.prepare_surface(
-            res.heights_m, dx, dy, "ground surface (height relative to the original top face)"
-            + label, zr))
-        # the waviness before the forces: the two painters take turns (render, surface,
-        # waviness, forces), and this order balances their work
-        if w is not None:
-            painter.submit(tmp / "waviness.png", plots.prepare_waviness(
-                w, summ["waviness"]["profile_x_mm"], "waviness profile along Y" + label))
-        painter.submit(tmp / "forces.png", plots.prepare_forces(
-            res.records, "process-frame forces (normal Fn, tangential Ft)" + label,
-            cfg["view"]["lowpass_hz"]))
-    # surface.x3p (zlib) and forces.csv (the library's formatting) let go of the
-    # interpreter: each is written by a thread while this one writes the rest
+    # surface.x3p (zlib, the longest) and forces.csv (the library's formatting) let go of
+    # the interpreter: each is written by a thread, started first, while this one hands
+    # the pictures to gnuplot and writes the rest
     failed: list[BaseException] = []
 
     def job(fn, *a):
@@ -171,6 +157,20 @@ def _write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str,
                    f"libgrind surface{label}"),
                job(outputs.write_forces_csv, tmp / "forces.csv", res.records)]
     try:
+        if painter is not None:
+            zr = plots.reduced(res.heights_m)    # the picture's grid, once for both
+            painter.submit(tmp / "surface_render.png", plots.prepare_render(
+                res.heights_m, dx, dy, "ground surface, shaded relief" + label, zr))
+            painter.submit(tmp / "surface.png", plots.prepare_surface(
+                res.heights_m, dx, dy, "ground surface (height relative to the original top face)"
+                + label, zr))
+            # each picture's gnuplot starts as it is submitted: the longest (the relief) first
+            if w is not None:
+                painter.submit(tmp / "waviness.png", plots.prepare_waviness(
+                    w, summ["waviness"]["profile_x_mm"], "waviness profile along Y" + label))
+            painter.submit(tmp / "forces.png", plots.prepare_forces(
+                res.records, "process-frame forces (normal Fn, tangential Ft)" + label,
+                cfg["view"]["lowpass_hz"]))
         summ.update(outputs.areal_parameters(res))
         outputs.write_json(tmp / "summary.json", summ)
         outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
@@ -208,17 +208,14 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     cfg = cfgmod.load(args.config, overrides_from(args))
     out = outputs.check_out(args.out)   # before anything runs
+    from . import plots
+    if not args.no_pictures:
+        plots.gnuplot()                 # so is a missing gnuplot
     if args.motion:
         from . import motion
         return motion.cmd_sim_motion(args, cfg)
-    from . import plots
-    # the pictures' process (forked by _main, or here): it imports matplotlib while the
-    # configuration is read and the simulation runs
-    painter = getattr(args, "painter", None)
-    if args.no_pictures and painter is not None:
-        painter.close()
-        painter = None
-    with painter or plots.Painter(fork=not args.no_pictures) as painter:
+    outputs.preload_x3p()   # beside the simulation, not after it
+    with plots.Painter() as painter:
         t0 = time.perf_counter()
         res = sim.run(cfg, progress=False if args.quiet else None)
         wall = time.perf_counter() - t0
@@ -276,58 +273,41 @@ def _interrupt_on_signals() -> None:
 def main(argv: list[str] | None = None) -> int:
     _interrupt_on_signals()     # first: a signal while the subcommands load is an interrupt too
     try:
-        return _main(argv)
+        return _run(argv)
     except KeyboardInterrupt as e:
         why = f" ({e.args[0]})" if e.args else ""
         print(f"grind: interrupted{why} while starting; nothing was written", file=sys.stderr)
         return 130
 
 
-def _early_painter(argv: list[str]):
-    """The picture process of a ./grind sim, forked before the subcommands load and the
-    configuration is read: matplotlib's import (half a second here) then overlaps all of
-    that and the simulation, not only the simulation.  argv is only glanced at (the
-    parser decides later; cmd_sim closes a painter it does not need)."""
-    if not argv or argv[0] != "sim" or any(
-            a in ("-h", "--help", "--no-pictures", "--table1-campaign") or
-            a.startswith("--motion") for a in argv[1:]):
-        return None
-    from . import plots
-    return plots.Painter()
+# The subcommands defined elsewhere, by the module that registers each.  A command line
+# that names one loads only its module: a ./grind sim does not import the identification,
+# gap, CNC, co-simulation and sweep tools (60 ms of its start, bench/README.md); any other
+# (no command, --help, a misspelling) loads them all, for the full list.
+_COMMANDS = {"identify": ".identify", "cosim": ".cosim", "gap": ".gap.cli",
+             "gap-make": ".gap.make", "cnc": ".cnc.cli", "sweep": ".sweep"}
 
 
-def _main(argv: list[str] | None) -> int:
-    painter = _early_painter(sys.argv[1:] if argv is None else list(argv))
-    try:
-        return _run(argv, painter)
-    finally:
-        if painter is not None:
-            painter.close()   # a painter cmd_sim did not finish (an error, an interrupt)
-
-
-def _run(argv: list[str] | None, painter) -> int:
+def _run(argv: list[str] | None) -> int:
+    import importlib
+    argv = sys.argv[1:] if argv is None else list(argv)
     ap = argparse.ArgumentParser(prog="grind", description="libgrind tools (see ./grind --help)")
     sub = ap.add_subparsers(dest="command", required=True)
-    _sim_parser(sub)
-    e = sub.add_parser("effects", help="list the library's effects and their parameters as TOML",
-                       description="Prints every effect this build of libgrind has, as the "
-                       "[effects.NAME] sections of a configuration with their defaults, units "
-                       "and allowed ranges (copy one into a --config file and set enabled = true).")
-    e.set_defaults(func=cmd_effects)
-    from . import identify
-    identify.register(sub)
-    from . import cosim
-    cosim.register(sub)
-    from .gap import cli as gapcli
-    gapcli.register(sub)
-    from .gap import make as gapmake
-    gapmake.register(sub)
-    from .cnc import cli as cnccli
-    cnccli.register(sub)
-    from . import sweep
-    sweep.register(sub)
+    known = ("sim", "effects", *_COMMANDS)
+    wanted = {argv[0]} if argv and argv[0] in known else set(known)
+    if "sim" in wanted:
+        _sim_parser(sub)
+    if "effects" in wanted:
+        e = sub.add_parser(
+            "effects", help="list the library's effects and their parameters as TOML",
+            description="Prints every effect this build of libgrind has, as the "
+            "[effects.NAME] sections of a configuration with their defaults, units and allowed "
+            "ranges (copy one into a --config file and set enabled = true).")
+        e.set_defaults(func=cmd_effects)
+    for name, module in _COMMANDS.items():
+        if name in wanted:
+            importlib.import_module(module, __package__).register(sub)
     args = ap.parse_args(argv)
-    args.painter = painter
     try:
         return args.func(args)
     except cfgmod.ConfigError as e:

@@ -961,6 +961,9 @@ def cmd_cosim(args: argparse.Namespace) -> int:
     from .cli import overrides_from, write_run_files
     cfg = cfgmod.load(args.config, overrides_from(args))
     out = outputs.check_out(args.out)   # before anything runs
+    if not args.no_pictures:
+        from . import plots
+        plots.gnuplot()                 # so is a missing gnuplot
     if args.cnc:
         from . import cosim_cnc
         return cosim_cnc.cmd(args, cfg)

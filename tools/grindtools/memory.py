@@ -16,11 +16,16 @@ bound of the peak: not all of them are alive at once), from the code that holds 
   stroke or return), the column_stack temporaries beside them (3 float64 columns), the
   recorder's rows (sim.COLUMNS float64, every output.record_every-th step) and the
   forces.csv table (outputs.CSV_COLUMNS float64);
-- the interpreter with numpy, matplotlib and the library loaded: BASE_BYTES, measured
-  (a run on a 57 x 30 mm workpiece peaks at about 0.14 GB here).
+- the interpreter with numpy and the library loaded: BASE_BYTES, measured (a run on a
+  57 x 30 mm workpiece peaks at about 0.14 GB here);
+- the pictures' processes, apart ("pictures"): four gnuplots at once (plots.Painter),
+  GNUPLOT_BYTES each, and GNUPLOT_POINT_BYTES for each point of the two surface
+  pictures' grids, at most plots.PICTURE_ROWS x PICTURE_COLS whatever the z-buffer.
 
 tests/py/test_outputs.py runs a cell-heavy and a step-heavy case and holds the measured
-peak (VmHWM, the process's own high-water mark) within 1.2 x the estimate, and the estimate within 2 x the peak.
+peak (VmHWM, the process's own high-water mark) within 1.2 x the estimate without the
+pictures, and that within 2 x the peak; tests/py/test_pictures.py holds a gnuplot's
+peak on the largest surface picture within 1.2 x its part.
 """
 
 from __future__ import annotations
@@ -32,6 +37,15 @@ from .config import ConfigError
 
 BASE_BYTES = 150e6
 CELL_BYTES = 4 + 3 * 8 + 2 * 8
+GNUPLOT_BYTES = 25e6      # a gnuplot drawing a picture, fonts and all (21 MB measured)
+GNUPLOT_POINT_BYTES = 100  # each point of an image it holds (76 B a height, 94 B an RGB: measured)
+
+
+def picture_bytes(nx: int, ny: int) -> float:
+    """The four pictures' gnuplots of a nx x ny z-buffer, at once."""
+    from .plots import PICTURE_COLS, PICTURE_ROWS
+    points = min(nx, PICTURE_ROWS) * min(ny, PICTURE_COLS)
+    return 4 * GNUPLOT_BYTES + 2 * points * GNUPLOT_POINT_BYTES
 
 
 def estimate(nx: int, ny: int, steps: int, longest: int, record_every: int) -> dict:
@@ -48,6 +62,7 @@ def estimate(nx: int, ny: int, steps: int, longest: int, record_every: int) -> d
         "stroke_rows": (len(native.REC_COLS) + 3) * 8.0 * longest,
         "records": len(COLUMNS) * 8.0 * rows,
         "forces_csv": len(CSV_COLUMNS) * 8.0 * rows,
+        "pictures": picture_bytes(nx, ny),
     }
     parts["total"] = sum(parts.values())
     return parts

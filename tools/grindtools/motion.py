@@ -130,13 +130,15 @@ def write_outputs(tmp: Path, cfg, si: dict, tau: float, records: np.ndarray,
     outputs.write_gsf(tmp / "surface.gsf", heights, dx, dy, f"libgrind surface{label}")
     if not pictures:
         return
-    plots.surface_png(tmp / "surface.png", heights, dx, dy,
-                      "ground surface (height relative to the original top face)" + label)
-    plots.surface_render_png(tmp / "surface_render.png", heights, dx, dy,
-                             "ground surface, shaded relief" + label)
-    plots.forces_png(tmp / "forces.png", full,
-                     "process-frame forces (normal Fn, tangential Ft)" + label,
-                     cfg["view"]["lowpass_hz"])
+    with plots.Painter() as painter:   # the three side by side
+        painter.submit(tmp / "surface.png", plots.prepare_surface(
+            heights, dx, dy, "ground surface (height relative to the original top face)" + label))
+        painter.submit(tmp / "surface_render.png", plots.prepare_render(
+            heights, dx, dy, "ground surface, shaded relief" + label))
+        painter.submit(tmp / "forces.png", plots.prepare_forces(
+            full, "process-frame forces (normal Fn, tangential Ft)" + label,
+            cfg["view"]["lowpass_hz"]))
+        painter.finish()
 
 
 def cmd_sim_motion(args, cfg) -> int:

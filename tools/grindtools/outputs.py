@@ -12,7 +12,6 @@ import math
 import os
 import shutil
 import signal
-import struct
 import tempfile
 from pathlib import Path
 from typing import Callable
@@ -184,6 +183,21 @@ def read_gsf(path: Path) -> tuple[dict[str, str], np.ndarray]:
 # scipy.signal, scipy.interpolate and pandas), more than a whole ./grind sim of the
 # reference pass may take; x3pio costs 0.06 s.  tests/py/test_x3p.py opens the file with
 # surfalize and holds these parameters equal to what surfalize computes from it.
+
+def preload_x3p() -> None:
+    """Imports x3pio in a thread of its own (60 ms), for a caller that will write a
+    surface.x3p once its simulation, which lets go of the interpreter, is done.  A failed
+    import is left to write_x3p to say."""
+    import importlib
+    import threading
+
+    def load():
+        try:
+            importlib.import_module("x3pio")
+        except Exception:
+            pass
+    threading.Thread(target=load, name="import x3pio", daemon=True).start()
+
 
 def write_x3p(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
     """The z-buffer as ISO 25178-72 (.x3p, revision 2017/Amd 1), written by x3pio: x along
@@ -367,6 +381,8 @@ def summary(result) -> dict:
                   "index after its steps, forces 0" if result.return_time_s else None,
         "dt_s": result.si["dt_s"],
         "memory_estimate_bytes": (getattr(result, "memory_estimate", None) or {}).get("total"),
+        "memory_estimate_pictures_bytes":   # of that, the pictures' processes (memory.py)
+            (getattr(result, "memory_estimate", None) or {}).get("pictures"),
         "filter_tau_s": result.tau_s,
         "eq11_ratio": result.eq11_ratio if np.isfinite(result.eq11_ratio) else None,
         "warnings": {"contact_not_converged": result.warnings[0],

@@ -1,50 +1,51 @@
-"""Pictures of a run: the ground surface and the force time series (matplotlib, Agg).
+"""Pictures of a run: the ground surface and the force time series, drawn by gnuplot.
 
 Each picture is made in two parts: prepare_* reduces the run's data (numpy, in the caller's
 process) to what the picture can show -- the surface to at most PICTURE_COLS columns, the
-force series to a min/max envelope per pixel column -- and draw_* draws that with
-matplotlib.  The files (surface.gsf, surface.x3p, forces.csv) keep the full resolution.
-Painter draws in forked processes (two where there are two CPUs) that import matplotlib
-while the simulation runs, so that a ./grind sim pays the import beside its own work and
-draws its pictures side by side; the *_png functions draw in the caller's process, for
-everyone else.
+force series to a min/max envelope per pixel column -- and script() writes that as a
+gnuplot script with its data, which gnuplot (pngcairo) draws.  The files (surface.gsf,
+surface.x3p, forces.csv) keep the full resolution.  Painter starts one gnuplot a
+picture and lets the caller go on while they draw; draw() and the *_png functions wait.
 
-matplotlib is used through its object API (Figure, FigureCanvasAgg) without pyplot, and
-the layout is fixed (no tight_layout, which draws every figure twice to measure it).
+Why gnuplot and not matplotlib (which the analysis tools' pictures use): a ./grind sim is
+what a user waits for after every change, and matplotlib's import alone (0.3-0.4 s of
+CPU) cost more than the simulation of the reference pass; gnuplot starts in 10 ms and
+draws each of these pictures in 0.05-0.15 s (bench/README.md, bench_sim.py).
 """
 
 from __future__ import annotations
 
-import os
-import pickle
-import signal
-import struct
-import sys
+import subprocess
 from pathlib import Path
 
 import numpy as np
 
 PICTURE_COLS = 1600   # Y samples a surface picture keeps: more than the axes' pixels
+PICTURE_ROWS = 400    # X samples it keeps: more than the axes' 370 pixels
 ENVELOPE_COLS = 2000  # time bins of the force picture (min and max each): ~2 per pixel
 DPI = 110
 
 
-def reduced(a: np.ndarray, cols: int = PICTURE_COLS) -> np.ndarray:
-    """a (X by Y) with Y reduced to at most cols columns by means of k consecutive ones
-    (the picture is about 1,100 pixels wide; the files keep the full resolution); the
-    last ny mod k columns (under k dy) are left out of the picture."""
-    ny = a.shape[1]
-    k = -(-ny // cols)
-    if k <= 1:
+def _factor(n: int, most: int) -> int:
+    return max(1, -(-n // most))
+
+
+def reduced(a: np.ndarray, cols: int = PICTURE_COLS, rows: int = PICTURE_ROWS) -> np.ndarray:
+    """a (X by Y) reduced to at most rows x cols by means of blocks of consecutive cells
+    (the picture is about 1,100 x 370 pixels; the files keep the full resolution); the
+    last nx mod kx rows and ny mod ky columns (under one block) are left out."""
+    kx, ky = _factor(a.shape[0], rows), _factor(a.shape[1], cols)
+    if kx == 1 and ky == 1:
         return a
-    n = ny // k
-    return a[:, :n * k].reshape(a.shape[0], n, k).mean(axis=2)
+    m, n = a.shape[0] // kx, a.shape[1] // ky
+    if kx == 1:
+        return a[:, :n * ky].reshape(m, n, ky).mean(axis=2)
+    return a[:m * kx, :n * ky].reshape(m, kx, n, ky).mean(axis=(1, 3))
 
 
-def _shown_ny(ny: int, cols: int = PICTURE_COLS) -> int:
-    """How many of ny columns reduced() keeps."""
-    k = -(-ny // cols)
-    return ny if k <= 1 else (ny // k) * k
+def _shown(n: int, most: int) -> int:
+    """How many of n rows or columns reduced() keeps, at most most."""
+    return (n // _factor(n, most)) * _factor(n, most)
 
 
 def envelope(t: np.ndarray, v: np.ndarray, bins: int = ENVELOPE_COLS) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +79,8 @@ def prepare_surface(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str,
     zr_m = reduced(heights_m) if zr_m is None else zr_m
     return {"kind": "surface", "z_um": zr_m * 1e6,
             "lo": float(heights_m.min() * 1e6), "hi": float(heights_m.max() * 1e6),
-            "extent": (0, _shown_ny(ny) * dy_m * 1e3, 0, nx * dx_m * 1e3), "title": title}
+            "extent": (0, _shown(ny, PICTURE_COLS) * dy_m * 1e3,
+                       0, _shown(nx, PICTURE_ROWS) * dx_m * 1e3), "title": title}
 
 
 def prepare_render(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str,
@@ -113,12 +115,15 @@ def prepare_render(heights_m: np.ndarray, dx_m: float, dy_m: float, title: str,
     dmin, dmax = dmin * 1e6, dmax * 1e6
     zr = (reduced(heights_m) if zr_m is None else zr_m) * 1e6
     yr = reduced(y[None, :])[0]
-    dev = zr - (zm + bx * x[:, None] + by * yr[None, :])
-    dyr = dy_m * _shown_ny(ny) / zr.shape[1]
+    xr = reduced(x[:, None])[:, 0]
+    dev = zr - (zm + bx * xr[:, None] + by * yr[None, :])
+    dyr = dy_m * _shown(ny, PICTURE_COLS) / zr.shape[1]
+    dxr = dx_m * _shown(nx, PICTURE_ROWS) / zr.shape[0]
     lo, hi = np.percentile(dev, [2, 98])  # edges (entry, exit dig-in) must not set the scale
     return {"kind": "render", "dev": dev, "lo": float(lo), "hi": float(hi),
-            "vert_exag": 2e3 * dyr / 1e-5, "dxp": dyr * 1e6, "dyp": dx_m * 1e6,
-            "extent": (0, _shown_ny(ny) * dy_m * 1e3, 0, width_m * 1e3),
+            "vert_exag": 2e3 * dyr / 1e-5, "dxp": dyr * 1e6, "dyp": dxr * 1e6,
+            "extent": (0, _shown(ny, PICTURE_COLS) * dy_m * 1e3,
+                       0, _shown(nx, PICTURE_ROWS) * dx_m * 1e3),
             "title": title + f"  (deviation from plane: {dmin:.2f} .. {dmax:.2f} um)"}
 
 
@@ -140,345 +145,259 @@ def prepare_waviness(w, x_mm: float, title: str) -> dict:
             "title": f"{title} at X = {x_mm:.1f} mm: Wt = {w.wt:.3f} um, Wa = {w.wa:.3f} um"}
 
 
-# ---- draw: matplotlib ---------------------------------------------------------------------
+# ---- draw: gnuplot -------------------------------------------------------------------------
+#
+# Each picture is a gnuplot script and its data (raw binary arrays) in a folder of its own;
+# gnuplot (pngcairo) draws it in about 0.05-0.15 s of CPU, where matplotlib took 0.3 s to
+# import and 0.1-0.2 s a picture (bench/README.md, bench_sim.py).  The layout is that of the
+# matplotlib pictures these replaced: the same figure sizes at DPI, the same axes
+# rectangles, labels, titles, colour maps (colormaps.py) and ranges (matplotlib's 5 %
+# margins on the line plots, the data's extent on the images).
 
-def _figure(size):
-    import matplotlib
-    matplotlib.use("Agg")
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    fig = Figure(figsize=size, dpi=DPI)
-    FigureCanvasAgg(fig)
-    return fig
+FONT = "DejaVu Sans"
+FONT_PT = 10          # gnuplot's points on a pngcairo canvas: about matplotlib's 10 at DPI
+GRAY_RAW_FN, GRAY_RAW_FT = "#b3b3b3", "#d1d1d1"            # matplotlib's "0.7", "0.82"
+C0, C1, C2, C3 = "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"  # its first four cycle colours
+LW = 1.5              # gnuplot line width per matplotlib point at DPI
 
 
-def _title(ax, text: str) -> None:
-    """The axes' title where matplotlib would put it over axes with nothing above them
-    (y = 1, the default pad), given: left to itself it measures every tick label's box to
-    find that place, at each draw (a third of a picture's time)."""
-    ax.set_title(text, y=1.0)
+def _q(text: str) -> str:
+    """text as a gnuplot string: single quotes take everything literally but themselves."""
+    return "'" + str(text).replace("'", "''") + "'"
+
+
+def _g(v) -> str:
+    return repr(float(v))
+
+
+def _head(path: Path, size: tuple[float, float]) -> list[str]:
+    w, h = round(size[0] * DPI), round(size[1] * DPI)
+    return [f"set terminal pngcairo size {w},{h} noenhanced font {_q(f'{FONT},{FONT_PT}')}",
+            f"set output {_q(path)}",
+            "set border 15 lw 0.8", "set tics out nomirror scale 0.7", "set format '%g'",
+            "set xlabel offset 0,0.3", "set ylabel offset 0.5,0"]
+
+
+def _axes(left: float, bottom: float, width: float, height: float) -> list[str]:
+    """The axes' rectangle in figure fractions, as matplotlib's add_axes takes it."""
+    return [f"set lmargin at screen {left}", f"set rmargin at screen {left + width}",
+            f"set bmargin at screen {bottom}", f"set tmargin at screen {bottom + height}"]
+
+
+def _title(text: str) -> str:
+    return f"set title {_q(text)} font ',{FONT_PT * 1.2:g}' offset 0,-0.5"
+
+
+def _range(axis: str, *series: np.ndarray, margin: float = 0.05) -> str:
+    """matplotlib's autoscaled view of the series' finite values: 5 % of their span beyond
+    each end (a value that is not finite is a gap in the line, as there)."""
+    finite = [v[np.isfinite(v)] for v in map(np.asarray, series)]
+    finite = [v for v in finite if v.size]
+    if not finite:
+        return f"set {axis}range [-1:1]"
+    lo, hi = min(float(v.min()) for v in finite), max(float(v.max()) for v in finite)
+    d = (hi - lo) or abs(lo) or 1.0
+    return f"set {axis}range [{_g(lo - margin * d)}:{_g(hi + margin * d)}]"
+
+
+def _line(folder: Path, name: str, x: np.ndarray, y: np.ndarray) -> str:
+    f = folder / f"{name}.bin"
+    np.column_stack([x, y]).astype("<f8").tofile(f)
+    return f"{_q(f)} binary format='%float64%float64' using 1:2"
+
+
+def _lines(colour: str, points: float, title: str | None = None) -> str:
+    """A line of matplotlib's width points in colour, with title in the key (or none)."""
+    return (f" with lines lc rgb '{colour}' lw {points * LW:g} "
+            + (f"title {_q(title)}" if title else "notitle"))
+
+
+def _image(folder: Path, name: str, a: np.ndarray, extent, fmt: str) -> str:
+    """a (rows up the picture, columns across) as a gnuplot binary array spanning extent
+    (x0, x1, y0, y1), each element a cell centred in its share of it."""
+    f = folder / f"{name}.bin"
+    np.ascontiguousarray(a).tofile(f)
+    rows, cols = a.shape[:2]
+    x0, x1, y0, y1 = extent
+    dx, dy = (x1 - x0) / cols, (y1 - y0) / rows
+    return (f"{_q(f)} binary array=({cols},{rows}) format={_q(fmt)} dx={_g(dx)} dy={_g(dy)} "
+            f"origin=({_g(x0 + dx / 2)},{_g(y0 + dy / 2)})")
+
+
+def _viridis() -> str:
+    from .colormaps import VIRIDIS
+    return "set palette defined (" + ", ".join(
+        f"{i} '#{h}'" for i, h in enumerate(VIRIDIS)) + ")"
+
+
+def shade(elevation: np.ndarray, lo: float, hi: float, vert_exag: float, dx: float,
+          dy: float, azdeg: float = 315.0, altdeg: float = 35.0) -> np.ndarray:
+    """The relief's colours (rows, cols, RGB in [0, 1]): elevation clipped to [lo, hi] and
+    coloured by copper, lit from azimuth azdeg and altitude altdeg and blended in soft
+    light -- what matplotlib's LightSource(azdeg, altdeg).shade(elevation, copper, vmin=lo,
+    vmax=hi, vert_exag, dx, dy, blend_mode="soft") gives (tests/py/test_pictures.py holds
+    them equal): dx and dy are the spacings of the columns and of the rows."""
+    from .colormaps import copper_lut, lookup
+    e = np.clip(elevation, lo, hi)
+    rgb = lookup(copper_lut(), (e - lo) / (hi - lo) if hi > lo else np.zeros_like(e))
+    # the surface's normals from its slopes (rows counted downwards, as in an image)
+    e_dy, e_dx = np.gradient(vert_exag * e, -dy, dx)
+    n = np.sqrt(e_dx * e_dx + e_dy * e_dy + 1.0)
+    az, alt = np.radians(90.0 - azdeg), np.radians(altdeg)
+    light = (np.cos(az) * np.cos(alt), np.sin(az) * np.cos(alt), np.sin(alt))
+    intensity = (-e_dx * light[0] - e_dy * light[1] + light[2]) / n
+    imin, imax = intensity.min(), intensity.max()
+    if imax - imin > 1e-6:
+        intensity = (intensity - imin) / (imax - imin)
+    intensity = np.clip(intensity, 0.0, 1.0)[..., None]
+    return 2 * intensity * rgb + (1 - 2 * intensity) * rgb ** 2     # soft light
+
+
+def script(path: Path, p: dict, folder: Path) -> str:
+    """The gnuplot script that draws the prepared picture p into path (PNG), its data
+    written into folder."""
+    kind = p["kind"]
+    if kind == "surface":
+        x0, x1, y0, y1 = p["extent"]
+        lo, hi = p["lo"], p["hi"]
+        if not hi > lo:   # one height (nothing ground): matplotlib's nonsingular() range
+            lo, hi = (lo - 1e-3 * abs(lo), hi + 1e-3 * abs(hi)) if lo else (-1e-3, 1e-3)
+        s = _head(path, (10, 4.2)) + _axes(0.075, 0.12, 0.80, 0.80) + [
+            _viridis(), f"set cbrange [{_g(lo)}:{_g(hi)}]",
+            f"set xrange [{_g(x0)}:{_g(x1)}]", f"set yrange [{_g(y0)}:{_g(y1)}]",
+            "set colorbox user origin screen 0.89,0.12 size screen 0.02,0.80",
+            "set cbtics out nomirror scale 0.7",
+            "set xlabel 'Y, table feed (mm)'", "set ylabel 'X, traverse (mm)'",
+            "set cblabel 'height (um)'", _title(p["title"]),
+            "plot " + _image(folder, "z", np.asarray(p["z_um"], dtype="<f4"), p["extent"],
+                             "%float32") + " with image notitle"]
+    elif kind == "render":
+        x0, x1, y0, y1 = p["extent"]
+        # shaded as the picture of matplotlib was: with X along the rows of the shaded
+        # array (dev transposed), the columns' spacing dxp and the rows' dyp
+        rgb = shade(p["dev"].T, p["lo"], p["hi"], p["vert_exag"], p["dxp"], p["dyp"])
+        rgb8 = (np.transpose(rgb, (1, 0, 2)) * 255).astype(np.uint8)  # as imshow rounds
+        s = _head(path, (10, 4.2)) + _axes(0.075, 0.12, 0.905, 0.80) + [
+            f"set xrange [{_g(x0)}:{_g(x1)}]", f"set yrange [{_g(y0)}:{_g(y1)}]",
+            "set xlabel 'Y, table feed (mm)'", "set ylabel 'X, traverse (mm)'",
+            _title(p["title"]),
+            "plot " + _image(folder, "rgb", rgb8, p["extent"], "%uchar%uchar%uchar")
+            + " using 1:2:3 with rgbimage notitle"]
+    elif kind == "forces":
+        L, hz = p["lines"], p["lowpass_hz"]
+        names = ("fn_raw_N", "ft_raw_N", "fn_lowpass_N", "ft_lowpass_N")
+        s = _head(path, (10, 6)) + ["set multiplot"] + _axes(0.075, 0.52, 0.905, 0.42) + [
+            _range("x", *(L[n][0] for n in L)), _range("y", *(L[n][1] for n in names)),
+            "set format x ''", "set ylabel 'force (N)'", _title(p["title"]),
+            f"set key top right reverse Left vertical maxrows 2 font ',{FONT_PT * 0.8:g}' "
+            "samplen 2 width -4 box lc rgb '#d9d9d9' opaque",
+            "plot " + ", ".join([
+                _line(folder, "fn_raw", *L["fn_raw_N"]) + _lines(GRAY_RAW_FN, 0.5, "Fn raw"),
+                _line(folder, "ft_raw", *L["ft_raw_N"]) + _lines(GRAY_RAW_FT, 0.5, "Ft raw"),
+                _line(folder, "fn_lp", *L["fn_lowpass_N"])
+                + _lines(C0, 1.1, f"Fn {hz:g} Hz low-pass"),
+                _line(folder, "ft_lp", *L["ft_lowpass_N"])
+                + _lines(C1, 1.1, f"Ft {hz:g} Hz low-pass")])]
+        s += _axes(0.075, 0.08, 0.905, 0.38) + [
+            "unset title", "unset key", "set format x '%g'",
+            _range("y", L["mrr"][1]),
+            "set ylabel 'MRR (mm^3/s)'", "set xlabel 'time (s)'",
+            "plot " + _line(folder, "mrr", *L["mrr"]) + _lines(C2, 1.0),
+            "unset multiplot"]
+    elif kind == "waviness":
+        x, y = np.asarray(p["position"]), np.asarray(p["profile"])
+        s = _head(path, (10, 3.2)) + _axes(0.075, 0.16, 0.905, 0.74) + [
+            _range("x", x), _range("y", y),
+            "set xlabel 'Y, table feed (mm)'", "set ylabel 'waviness (um)'", _title(p["title"]),
+            "set style line 100 lc rgb '#dadada' lw 1 dt 1", "set grid back ls 100",
+            "plot " + _line(folder, "w", x, y) + _lines(C3, 0.9)]
+    else:
+        raise ValueError(f"unknown picture {kind!r}")
+    return "\n".join(s) + "\n"
+
+
+def gnuplot() -> str:
+    """The gnuplot program, or a ConfigError-style RuntimeError saying how to get it."""
+    import shutil
+    exe = shutil.which("gnuplot")
+    if exe is None:
+        raise RuntimeError("gnuplot is not installed (no 'gnuplot' on PATH): the run's "
+                           "pictures are drawn with it; tools/setup.sh installs it "
+                           "(Debian package gnuplot-nox), or --no-pictures skips them")
+    return exe
 
 
 def draw(path: Path, p: dict) -> None:
-    """Draws a prepared picture p into path (PNG)."""
-    kind = p["kind"]
-    if kind == "surface":
-        fig = _figure((10, 4.2))
-        ax = fig.add_axes((0.075, 0.12, 0.80, 0.80))
-        cax = fig.add_axes((0.89, 0.12, 0.02, 0.80))
-        im = ax.imshow(p["z_um"], origin="lower", aspect="auto", cmap="viridis",
-                       interpolation="antialiased", extent=p["extent"], vmin=p["lo"],
-                       vmax=p["hi"])
-        ax.set_xlabel("Y, table feed (mm)")
-        ax.set_ylabel("X, traverse (mm)")
-        _title(ax, p["title"])
-        fig.colorbar(im, cax=cax, label="height (um)")
-    elif kind == "render":
-        from matplotlib import colormaps
-        from matplotlib.colors import LightSource
-        ls = LightSource(azdeg=315, altdeg=35)
-        shaded = ls.shade(np.clip(p["dev"], p["lo"], p["hi"]).T, cmap=colormaps["copper"],
-                          vmin=p["lo"], vmax=p["hi"], vert_exag=p["vert_exag"],
-                          blend_mode="soft", dx=p["dxp"], dy=p["dyp"])
-        fig = _figure((10, 4.2))
-        ax = fig.add_axes((0.075, 0.12, 0.905, 0.80))
-        ax.imshow(np.transpose(shaded, (1, 0, 2)), origin="lower", aspect="auto",
-                  extent=p["extent"])
-        ax.set_xlabel("Y, table feed (mm)")
-        ax.set_ylabel("X, traverse (mm)")
-        _title(ax, p["title"])
-    elif kind == "forces":
-        fig = _figure((10, 6))
-        a1 = fig.add_axes((0.075, 0.52, 0.905, 0.42))
-        a2 = fig.add_axes((0.075, 0.08, 0.905, 0.38), sharex=a1)
-        L, hz = p["lines"], p["lowpass_hz"]
-        a1.plot(*L["fn_raw_N"], color="0.7", lw=0.5, label="Fn raw")
-        a1.plot(*L["ft_raw_N"], color="0.82", lw=0.5, label="Ft raw")
-        a1.plot(*L["fn_lowpass_N"], color="C0", lw=1.1, label=f"Fn {hz:g} Hz low-pass")
-        a1.plot(*L["ft_lowpass_N"], color="C1", lw=1.1, label=f"Ft {hz:g} Hz low-pass")
-        a1.set_ylabel("force (N)")
-        a1.legend(loc="upper right", fontsize=8, ncol=2)
-        _title(a1, p["title"])
-        a1.tick_params(labelbottom=False)
-        a2.plot(*L["mrr"], color="C2", lw=1.0)
-        a2.set_ylabel("MRR (mm^3/s)")
-        a2.set_xlabel("time (s)")
-    elif kind == "waviness":
-        fig = _figure((10, 3.2))
-        ax = fig.add_axes((0.075, 0.16, 0.905, 0.74))
-        ax.plot(p["position"], p["profile"], color="C3", lw=0.9)
-        ax.set_xlabel("Y, table feed (mm)")
-        ax.set_ylabel("waviness (um)")
-        _title(ax, p["title"])
-        ax.grid(alpha=0.3)
-    else:
-        raise ValueError(f"unknown picture {kind!r}")
-    fig.savefig(path, pil_kwargs={"compress_level": 1})   # zlib level 1: a third of level 6's time
-
-
-# ---- in the caller's process ------------------------------------------------------------
-
-def surface_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float, title: str) -> None:
-    draw(path, prepare_surface(heights_m, dx_m, dy_m, title))
-
-
-def surface_render_png(path: Path, heights_m: np.ndarray, dx_m: float, dy_m: float,
-                       title: str) -> None:
-    draw(path, prepare_render(heights_m, dx_m, dy_m, title))
-
-
-def forces_png(path: Path, records: np.ndarray, title: str, lowpass_hz: float) -> None:
-    draw(path, prepare_forces(records, title, lowpass_hz))
-
-
-# ---- in a forked process ----------------------------------------------------------------
-
-def _send(fd: int, obj) -> None:
-    """obj pickled down fd, its length first; a message under PIPE_BUF goes in one write,
-    which a pipe keeps whole when two processes write to it (the painters' replies)."""
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    data = struct.pack("<Q", len(data)) + data
-    view = memoryview(data)
-    while view:
-        view = view[os.write(fd, view):]
-
-
-def _recv(fd: int):
-    def exact(n: int) -> bytes:
-        buf = bytearray()
-        while len(buf) < n:
-            chunk = os.read(fd, n - len(buf))
-            if not chunk:
-                raise EOFError
-            buf += chunk
-        return bytes(buf)
-    n, = struct.unpack("<Q", exact(8))
-    return pickle.loads(exact(n))
-
-
-def _exit_after(fn, *args) -> None:
-    """In a forked child: runs fn(*args) and exits, 0 or 1 if it raised; never returns
-    (the child must not go back into the parent's code)."""
-    code = 0
-    try:
-        fn(*args)
-    except BaseException:
-        code = 1
-    os._exit(code)
-
-
-def _cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
+    """Draws a prepared picture p into path (PNG), and returns when it is there."""
+    with Painter() as painter:
+        painter.submit(path, p)
+        painter.finish()
 
 
 class Painter:
-    """Draws pictures in forked processes: started before the simulation, the first
-    imports matplotlib while the parent computes, then forks a second (where there are two
-    CPUs) that has it imported too; submit() hands the next picture to them in turn, each
-    down its own pipe, finish() waits for every one and raises OSError with the message of
-    the first that failed.  The painters die with their parent (PR_SET_PDEATHSIG) and are
-    killed by close() when the parent is interrupted; they write nothing but the files
-    they are given.  With fork=False, or where fork is not available or fails, it draws in
-    the caller's process instead."""
+    """Draws pictures with gnuplot, one process a picture: submit() writes the picture's
+    script and data into a private temporary folder and starts gnuplot on it, and returns
+    at once (the caller writes its files meanwhile, and the pictures are drawn side by
+    side on the other CPUs); finish() waits for every one and raises OSError with the
+    message of the first that failed (gnuplot's own, which names the file), close() kills
+    those still running (an interrupt, an error before finish) and returns only when they
+    are gone, so that the caller may remove the folder they were writing into.  Either
+    removes the temporary folder."""
 
-    def __init__(self, fork: bool = True, workers: int | None = None):
-        self.pid = 0
-        self._jobs = 0
-        if not fork:
-            return
-        n = max(1, min(2, _cpus() if workers is None else workers))
-        try:
-            jobs = [os.pipe() for _ in range(n)]
-            r2, w2 = os.pipe()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            pid = os.fork()
-        except (OSError, AttributeError):
-            return
-        if pid == 0:          # the first painter
-            for _, w in jobs:
-                os.close(w)
-            os.close(r2)
-            _exit_after(_painter, [r for r, _ in jobs], w2)
-        try:   # the painters' own process group (set on both sides: no race), which
-            os.setpgid(pid, pid)   # close() kills whole
-        except OSError:
-            pass
-        for r, _ in jobs:
-            os.close(r)
-        os.close(w2)
-        self.pid, self._from = pid, r2
-        self._to = [w for _, w in jobs]
-        # the jobs go down the pipes from threads, one a painter: a picture's data is
-        # larger than a pipe holds, and neither the caller nor the other painter may wait
-        # for a painter to take it
-        import queue
-        import threading
-        self._q = [queue.Queue() for _ in self._to]
-        self._send_error: list[BaseException] = []
-        self._senders = [threading.Thread(target=self._send_all, args=(fd, q),
-                                          name="painter", daemon=True)
-                         for fd, q in zip(self._to, self._q)]
-        for t in self._senders:
-            t.start()
-
-    def _send_all(self, fd: int, q) -> None:
-        while True:
-            msg = q.get()
-            if msg is None:
-                return
-            try:
-                _send(fd, msg)
-            except OSError as e:   # the painter is gone: finish() says so
-                self._send_error.append(e)
-                return
+    def __init__(self):
+        self._procs: list[tuple[Path, subprocess.Popen]] = []
+        self._tmp: Path | None = None
 
     def submit(self, path: Path, prepared: dict) -> None:
-        if not self.pid:
-            draw(path, prepared)
-            return
-        self._q[self._jobs % len(self._q)].put(("draw", str(path), prepared))
-        self._jobs += 1
+        import tempfile
+        exe = gnuplot()
+        if self._tmp is None:
+            self._tmp = Path(tempfile.mkdtemp(prefix="grind-pictures-"))
+        folder = self._tmp / str(len(self._procs))
+        folder.mkdir()
+        gp = folder / "picture.gp"
+        gp.write_text(script(Path(path), prepared, folder))
+        with open(folder / "stderr.txt", "wb") as err:
+            proc = subprocess.Popen([exe, str(gp)], stdin=subprocess.DEVNULL,
+                                    stdout=subprocess.DEVNULL, stderr=err, close_fds=True)
+        self._procs.append((Path(path), proc))
 
     def finish(self) -> None:
         """Waits for the pictures submitted so far."""
-        if not self.pid:
-            return
+        errors = []
         try:
-            for q in self._q:
-                q.put(("done",))
-                q.put(None)
-            errors = []
-            for _ in range(self._jobs):
-                ok, msg = _recv(self._from)
-                if not ok:
-                    errors.append(msg)
-        except (EOFError, OSError) as e:
-            errors = [f"the picture process ended early ({e.__class__.__name__})"]
-        self._reap()
+            for i, (path, proc) in enumerate(self._procs):
+                if proc.wait() != 0:
+                    errors.append(self._why(i, path, proc.returncode))
+            self._procs = []
+        finally:
+            self.close()
         if errors:
             raise OSError(errors[0])
 
-    def close(self) -> None:
-        """Stops the painters if they still run (an interrupt, an error before finish):
-        their process group is killed, and close returns only when no painter is left
-        (the caller removes the folder they were writing into next)."""
-        if self.pid:
-            group = self.pid
-            try:
-                os.killpg(group, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            for q in self._q:
-                q.put(None)
-            self._reap()
-            import time
-            deadline = time.monotonic() + 5
-            while time.monotonic() < deadline:   # the second painter, reaped by init
-                try:
-                    os.killpg(group, 0)
-                except ProcessLookupError:
-                    break
-                time.sleep(0.001)
-
-    def _reap(self) -> None:
-        for t in self._senders:   # done, or failed on a killed painter's pipe (EPIPE)
-            t.join(5)
-        for fd in self._to + [self._from]:
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+    def _why(self, i: int, path: Path, code: int) -> str:
         try:
-            os.waitpid(self.pid, 0)
-        except ChildProcessError:
-            pass
-        self.pid = 0
+            said = (self._tmp / str(i) / "stderr.txt").read_text(errors="replace")
+        except OSError:
+            said = ""
+        # gnuplot names the script's line, then says what is wrong: the last lines
+        lines = [ln.strip() for ln in said.splitlines() if ln.strip() and ln.strip() != "^"]
+        detail = "; ".join(lines[-2:]) if lines else f"gnuplot exited with {code}"
+        return f"{path}: the picture was not drawn: {detail}"[:2000]
+
+    def close(self) -> None:
+        for _, proc in self._procs:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+        self._procs = []
+        if self._tmp is not None:
+            import shutil
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
-
-
-def _die_with_parent() -> None:
-    try:
-        import ctypes
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _painter(rfds: list[int], wfd: int) -> None:
-    """The first painter: matplotlib imported at once, a warm-up while no picture is
-    waiting, then the second painter forked (it inherits all that) for the second pipe,
-    and each one's jobs drawn, the replies down wfd."""
-    try:
-        os.setpgid(0, 0)   # the painters' group (the parent sets it too)
-    except OSError:
-        pass
-    _die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent handles Ctrl-C, then kills us
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGHUP, signal.SIG_DFL)
-    import gc
-    gc.disable()          # a short-lived drawer: matplotlib's many small objects, no cycles to
-    import io             # collect before it exits
-    # while the parent simulates: import matplotlib, and if no picture is waiting yet,
-    # draw a small figure with the pictures' furniture (text, ticks, an image, a colour
-    # bar), so that the fonts and the caches are loaded before the first real picture (if
-    # one is waiting, that picture loads them: the warm-up would only add its own drawing)
-    _figure((2, 1.5))
-    from matplotlib.colors import LightSource  # noqa: F401
-    import select
-    if not select.select(rfds, [], [], 0)[0]:
-        fig = _figure((2, 1.5))
-        ax = fig.add_axes((0.2, 0.2, 0.6, 0.6))
-        im = ax.imshow(np.zeros((2, 2)), aspect="auto", cmap="viridis")
-        fig.colorbar(im, ax=ax, label="um")
-        ax.plot([0, 1], [0, 1])
-        ax.set_title("warm-up")
-        ax.set_xlabel("Y (mm)")
-        fig.savefig(io.BytesIO(), format="png")
-    second = 0
-    if len(rfds) > 1:
-        try:
-            second = os.fork()
-        except OSError:
-            second = -1
-        if second == 0:
-            os.close(rfds[0])
-            _exit_after(_second_painter, rfds[1], wfd)
-    try:
-        if second < 0:   # no second painter: this one takes its jobs too
-            _draw_jobs(rfds[0], wfd)
-            _draw_jobs(rfds[1], wfd)
-        else:
-            if second:
-                os.close(rfds[1])
-            _draw_jobs(rfds[0], wfd)
-    finally:
-        if second > 0:
-            os.waitpid(second, 0)
-
-
-def _second_painter(rfd: int, wfd: int) -> None:
-    _die_with_parent()
-    _draw_jobs(rfd, wfd)
-
-
-def _draw_jobs(rfd: int, wfd: int) -> None:
-    while True:
-        msg = _recv(rfd)
-        if msg[0] == "done":
-            return
-        _, path, prepared = msg
-        try:
-            draw(Path(path), prepared)
-            _send(wfd, (True, ""))
-        except Exception as e:   # a full disk, a read-only folder: said by the parent
-            _send(wfd, (False, f"{path}: {e}"[:2000]))

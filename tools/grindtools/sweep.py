@@ -470,12 +470,6 @@ def run_point(name: str, argv: list[str]) -> dict:
             sub = ap.add_subparsers(dest="command", required=True)
             cli._sim_parser(sub)
             args = ap.parse_args(["sim", *argv])
-            # the pictures drawn here, not by forked painters: the workers already keep
-            # every core busy with points, a painter would import matplotlib again for
-            # each point (0.6-0.8 s of CPU) where this process imports it once, and a
-            # worker has threads, which a fork does not take along
-            from . import plots
-            args.painter = plots.Painter(fork=False)
             args.func(args)
         except (cfgmod.ConfigError, RuntimeError) as e:   # refusals: their own message
             return {"name": name, "ok": False, "error": str(e),
@@ -564,7 +558,8 @@ def picture(spec: Spec, out: Path, rows: list[dict]) -> str | None:
         return "nothing is swept"
     if not good:
         return f"no point has a {fig_name}"
-    from . import plots  # noqa: F401  (matplotlib on Agg)
+    import matplotlib
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
