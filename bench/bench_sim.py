@@ -9,9 +9,10 @@ invocation (this machine is noisy: read the ratios).
 The pass: params/default.toml as shipped (a = 0.01 mm, 5 m/min, 1322 rpm, dx = 1 mm,
 dy = 0.01 mm, the 260 x 210 mm block, contact stiffness 200 N/um, the eq. 11 filter);
 numpy_pass.py grinds it rigid (the contact solve would cost it more).  Each command's wall
-time is measured from its start to its exit (interpreter start, imports, simulation,
-every file written); printed: the median and the best over the rounds, and the ratios
-numpy / sim.  The goal (issue "Speed where a user waits"): ./grind sim <= 1.5 s and >= 3x
+time is measured from its start to its exit (for ./grind sim: the script, its check that
+the build is current, the interpreter, imports, simulation, every file written; for
+numpy_pass.py: the interpreter, imports, simulation, its files); printed: the median and
+the best over the rounds, and the ratios numpy / sim.  The goal (issue "Speed where a user waits"): ./grind sim <= 1.5 s and >= 3x
 faster than numpy_pass.py.  Needs the build (./grind build).
 """
 
@@ -63,10 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     py = sys.executable
     env = dict(os.environ, PYTHONPATH=str(ROOT / "tools"))
     work = Path(tempfile.mkdtemp(prefix="grind-bench-sim-"))
+    grind = str(ROOT / "grind")   # what a user runs: the script and its build check too
     cases = {
-        "./grind sim (every output)": [py, "-m", "grindtools", "sim", "--quiet", "--out",
-                                       str(work / "sim")],
-        "./grind sim --no-pictures": [py, "-m", "grindtools", "sim", "--quiet", "--no-pictures",
+        "./grind sim (every output)": [grind, "sim", "--quiet", "--out", str(work / "sim")],
+        "./grind sim --no-pictures": [grind, "sim", "--quiet", "--no-pictures",
                                       "--out", str(work / "nopic")],
         "numpy_pass.py (rigid)": [py, str(ROOT / "bench" / "numpy_pass.py"), "--out",
                                   str(work / "numpy")],
