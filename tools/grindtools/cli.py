@@ -137,6 +137,7 @@ def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str =
 def _write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str, w,
                      painter) -> None:
     import threading
+    import numpy as np
     from . import outputs, plots
     dx, dy = res.si["dx_m"], res.si["dy_m"]
     # surface.x3p (zlib, the longest) and forces.csv (the library's formatting) let go of
@@ -153,7 +154,8 @@ def _write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str,
         t = threading.Thread(target=run, name=str(a[0].name))
         t.start()
         return t
-    threads = [job(outputs.write_x3p, tmp / "surface.x3p", res.heights_m, dx, dy,
+    h32 = np.ascontiguousarray(res.heights_m, dtype="<f4")   # what both surface files hold
+    threads = [job(outputs.write_x3p, tmp / "surface.x3p", h32, dx, dy,
                    f"libgrind surface{label}"),
                job(outputs.write_forces_csv, tmp / "forces.csv", res.records)]
     try:
@@ -173,7 +175,7 @@ def _write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str,
                 cfg["view"]["lowpass_hz"]))
         summ.update(outputs.areal_parameters(res))
         outputs.write_json(tmp / "summary.json", summ)
-        outputs.write_gsf(tmp / "surface.gsf", res.heights_m, dx, dy, f"libgrind surface{label}")
+        outputs.write_gsf(tmp / "surface.gsf", h32, dx, dy, f"libgrind surface{label}")
         if w is not None:
             outputs.write_waviness_csv(tmp / "waviness.csv", w)
     finally:

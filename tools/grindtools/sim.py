@@ -220,7 +220,9 @@ def run(cfg: Config, progress: bool | None = None) -> Result:
     chunk = 50_000
     step = 0                # the source's step: the programme's clock in steps
     t_col = native.REC_COLS.index("t_s")
-    after = proc.heights()  # the surface each stroke starts from (heights are absolute)
+    # the surface each stroke starts from (heights are absolute): a new state's z-buffer
+    # is the top face, 0 (grind_state_reset), unless initial heights were set
+    after = proc.heights() if heights is not None else np.zeros((proc.model.nx, proc.model.ny))
     try:
         for (s, p, n, y0), nret in zip(jobs, info["returns"]):
             before = after
