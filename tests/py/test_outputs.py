@@ -100,11 +100,11 @@ def test_a_signal_stops_sim_cleanly_and_keeps_the_earlier_result(tmp_path, sig):
     assert grind_cli("sim", "--out", str(out), *SHORT).returncode == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     p = subprocess.Popen([sys.executable, "-m", "grindtools", "sim", "--out", str(out),
-                          "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210", "--passes", "6",
-                          "--quiet"], env=sub_env(),
+                          "--set", "workpiece.length_mm=260", "--set", "workpiece.width_mm=210",
+                          "--passes", "30", "--quiet"], env=sub_env(),
                          stderr=subprocess.PIPE, text=True, cwd=ROOT,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(2.0)                      # in the simulation (six passes take longer)
+    time.sleep(2.0)   # in the simulation: 30 passes take 5-6 s (six took 1.5-2 s at best)
     assert p.poll() is None
     p.send_signal(getattr(signal, sig))
     _, err = p.communicate(timeout=60)
