@@ -145,7 +145,7 @@ def test_close_stops_the_pictures_still_drawing_and_leaves_no_data_behind(tmp_pa
     p = plots.Painter()
     for i in range(3):
         p.submit(tmp_path / f"x{i}.png", prep)
-    procs, data = [q for _, q in p._procs], p._tmp
+    procs, data = [q for _, q, _ in p._procs], p._tmp
     assert data.is_dir() and any(q.poll() is None for q in procs)
     p.close()
     assert all(q.returncode is not None for q in procs)

@@ -113,16 +113,15 @@ def overrides_from(args: argparse.Namespace) -> list[tuple[str, str, str]]:
 
 
 def write_run_files(tmp: Path, res, summ: dict, cfg: cfgmod.Config, label: str = "",
-                    pictures: bool = True, painter=None) -> None:
+                    pictures: bool = True) -> None:
     """The files of a run (./grind sim and ./grind cosim write the same): forces.csv,
     summary.json (with the ISO 25178 height parameters of the ground region added to
     summ), surface.gsf, surface.x3p, waviness.csv and the pictures (surface, shaded
     relief, forces, waviness); label is added to the pictures' titles.  The pictures are
-    drawn by painter (plots.Painter: gnuplot processes, while this one writes the files),
-    or by one of its own when it is None."""
+    drawn by gnuplot processes (plots.Painter) while this one writes the files."""
     from . import outputs, plots
     w = outputs.waviness_of(res)
-    painter = (painter or plots.Painter()) if pictures else None
+    painter = plots.Painter() if pictures else None
     try:
         _write_run_files(tmp, res, summ, cfg, label, w, painter)
     except BaseException:
@@ -217,17 +216,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from . import motion
         return motion.cmd_sim_motion(args, cfg)
     outputs.preload_x3p()   # beside the simulation, not after it
-    with plots.Painter() as painter:
-        t0 = time.perf_counter()
-        res = sim.run(cfg, progress=False if args.quiet else None)
-        wall = time.perf_counter() - t0
-        summ = outputs.summary(res)
-        summ["wall_time_s"] = wall
+    t0 = time.perf_counter()
+    res = sim.run(cfg, progress=False if args.quiet else None)
+    wall = time.perf_counter() - t0
+    summ = outputs.summary(res)
+    summ["wall_time_s"] = wall
 
-        def write(tmp: Path) -> None:
-            write_run_files(tmp, res, summ, cfg, "", not args.no_pictures, painter)
+    def write(tmp: Path) -> None:
+        write_run_files(tmp, res, summ, cfg, "", not args.no_pictures)
 
-        outputs.staged(out, write)
+    outputs.staged(out, write)
     if not args.quiet:
         fmt = lambda v, f: "n/a" if v is None else format(v, f)
         print(f"sim: {summ['steps']} steps ({summ['simulated_time_s']:.3f} s simulated) in "
@@ -284,8 +282,9 @@ def main(argv: list[str] | None = None) -> int:
 
 # The subcommands defined elsewhere, by the module that registers each.  A command line
 # that names one loads only its module: a ./grind sim does not import the identification,
-# gap, CNC, co-simulation and sweep tools (60 ms of its start, bench/README.md); any other
-# (no command, --help, a misspelling) loads them all, for the full list.
+# gap, CNC, co-simulation and sweep tools (15-25 ms of its start, 60 ms where their
+# bytecode must be compiled); any other (no command, --help, a misspelling) loads them
+# all, for the full list.
 _COMMANDS = {"identify": ".identify", "cosim": ".cosim", "gap": ".gap.cli",
              "gap-make": ".gap.make", "cnc": ".cnc.cli", "sweep": ".sweep"}
 

@@ -1,11 +1,11 @@
 """Pictures of a run: the ground surface and the force time series, drawn by gnuplot.
 
 Each picture is made in two parts: prepare_* reduces the run's data (numpy, in the caller's
-process) to what the picture can show -- the surface to at most PICTURE_COLS columns, the
-force series to a min/max envelope per pixel column -- and script() writes that as a
-gnuplot script with its data, which gnuplot (pngcairo) draws.  The files (surface.gsf,
-surface.x3p, forces.csv) keep the full resolution.  Painter starts one gnuplot a
-picture and lets the caller go on while they draw; draw() and the *_png functions wait.
+process) to what the picture can show -- the surface to at most PICTURE_ROWS x
+PICTURE_COLS cells, the force series to a min/max envelope per pixel column -- and
+script() writes that as a gnuplot script with its data, which gnuplot (pngcairo) draws.
+The files (surface.gsf, surface.x3p, forces.csv) keep the full resolution.  Painter
+starts one gnuplot a picture and lets the caller go on while they draw; draw() waits.
 
 Why gnuplot and not matplotlib (which the analysis tools' pictures use): a ./grind sim is
 what a user waits for after every change, and matplotlib's import alone (0.3-0.4 s of
@@ -345,39 +345,42 @@ class Painter:
     removes the temporary folder."""
 
     def __init__(self):
-        self._procs: list[tuple[Path, subprocess.Popen]] = []
+        self._procs: list[tuple[Path, subprocess.Popen, Path]] = []
         self._tmp: Path | None = None
+        self._made = 0
 
     def submit(self, path: Path, prepared: dict) -> None:
         import tempfile
         exe = gnuplot()
         if self._tmp is None:
             self._tmp = Path(tempfile.mkdtemp(prefix="grind-pictures-"))
-        folder = self._tmp / str(len(self._procs))
+        folder = self._tmp / str(self._made)
+        self._made += 1
         folder.mkdir()
         gp = folder / "picture.gp"
         gp.write_text(script(Path(path), prepared, folder))
         with open(folder / "stderr.txt", "wb") as err:
             proc = subprocess.Popen([exe, str(gp)], stdin=subprocess.DEVNULL,
                                     stdout=subprocess.DEVNULL, stderr=err, close_fds=True)
-        self._procs.append((Path(path), proc))
+        self._procs.append((Path(path), proc, folder))
 
     def finish(self) -> None:
         """Waits for the pictures submitted so far."""
         errors = []
         try:
-            for i, (path, proc) in enumerate(self._procs):
+            for path, proc, folder in self._procs:
                 if proc.wait() != 0:
-                    errors.append(self._why(i, path, proc.returncode))
+                    errors.append(self._why(folder, path, proc.returncode))
             self._procs = []
         finally:
             self.close()
         if errors:
             raise OSError(errors[0])
 
-    def _why(self, i: int, path: Path, code: int) -> str:
+    @staticmethod
+    def _why(folder: Path, path: Path, code: int) -> str:
         try:
-            said = (self._tmp / str(i) / "stderr.txt").read_text(errors="replace")
+            said = (folder / "stderr.txt").read_text(errors="replace")
         except OSError:
             said = ""
         # gnuplot names the script's line, then says what is wrong: the last lines
@@ -386,7 +389,7 @@ class Painter:
         return f"{path}: the picture was not drawn: {detail}"[:2000]
 
     def close(self) -> None:
-        for _, proc in self._procs:
+        for _, proc, _ in self._procs:
             if proc.poll() is None:
                 proc.kill()
             proc.wait()
