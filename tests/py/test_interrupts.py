@@ -17,7 +17,10 @@ import pytest
 from conftest import ROOT, cosim_env, cosim_marks
 
 pytestmark = cosim_marks(200)
-LONG = ["--workpiece-length-mm", "260", "--workpiece-width-mm", "57", "--no-pictures"]
+# long enough that the signal lands in the run: one pass of this block is 1.1 s of
+# lockstep (23,700 steps/s), and the signal comes 1 s after the daemons start
+LONG = ["--workpiece-length-mm", "260", "--workpiece-width-mm", "57", "--passes", "6",
+        "--no-pictures"]
 
 
 def ours(tag: str) -> list[str]:
