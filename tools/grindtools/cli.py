@@ -65,7 +65,8 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
     add_config_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.add_argument("--no-pictures", action="store_true",
-                   help="skip the PNG pictures (the other files are written as always)")
+                   help="skip the PNG pictures, which gnuplot draws (the other files are "
+                   "written as always)")
     p.add_argument("--motion", metavar="FILE",
                    help="run the motion a CNC commanded (the cnc_periods.csv of ./grind cosim "
                         "--cnc, grind-dynamicsd --cnc-log) instead of the programme: the same "

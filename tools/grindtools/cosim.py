@@ -938,7 +938,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="how the per-step messages travel: lcm (default) or can (CAN frames "
                         "on a grind-canbus in the namespace, docs/cantransport.md; the bus "
                         "load in summary.json)")
-    p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
+    p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures (drawn by gnuplot)")
     p.add_argument("--no-checkpoints", action="store_true",
                    help="no surface checkpoints (they cost a z-buffer of disk per stroke; "
                         "without them summary.json has no per-stroke actual infeed)")

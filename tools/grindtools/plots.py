@@ -38,14 +38,13 @@ def reduced(a: np.ndarray, cols: int = PICTURE_COLS, rows: int = PICTURE_ROWS) -
     if kx == 1 and ky == 1:
         return a
     m, n = a.shape[0] // kx, a.shape[1] // ky
-    if kx == 1:
-        return a[:, :n * ky].reshape(m, n, ky).mean(axis=2)
     return a[:m * kx, :n * ky].reshape(m, kx, n, ky).mean(axis=(1, 3))
 
 
 def _shown(n: int, most: int) -> int:
     """How many of n rows or columns reduced() keeps, at most most."""
-    return (n // _factor(n, most)) * _factor(n, most)
+    k = _factor(n, most)
+    return (n // k) * k
 
 
 def envelope(t: np.ndarray, v: np.ndarray, bins: int = ENVELOPE_COLS) -> tuple[np.ndarray, np.ndarray]:
@@ -347,11 +346,12 @@ class Painter:
     def __init__(self):
         self._procs: list[tuple[Path, subprocess.Popen, Path]] = []
         self._tmp: Path | None = None
+        self._exe: str | None = None
         self._made = 0
 
     def submit(self, path: Path, prepared: dict) -> None:
         import tempfile
-        exe = gnuplot()
+        self._exe = self._exe or gnuplot()
         if self._tmp is None:
             self._tmp = Path(tempfile.mkdtemp(prefix="grind-pictures-"))
         folder = self._tmp / str(self._made)
@@ -359,8 +359,11 @@ class Painter:
         folder.mkdir()
         gp = folder / "picture.gp"
         gp.write_text(script(Path(path), prepared, folder))
+        # not children.popen: its preexec_fn (PR_SET_PDEATHSIG) makes subprocess fork the
+        # whole interpreter while the writers' threads run, where a plain Popen uses
+        # vfork; a gnuplot whose parent is killed ends by itself with its one picture
         with open(folder / "stderr.txt", "wb") as err:
-            proc = subprocess.Popen([exe, str(gp)], stdin=subprocess.DEVNULL,
+            proc = subprocess.Popen([self._exe, str(gp)], stdin=subprocess.DEVNULL,
                                     stdout=subprocess.DEVNULL, stderr=err, close_fds=True)
         self._procs.append((Path(path), proc, folder))
 
